@@ -44,6 +44,7 @@ use melanin_render::strand_melanin::{Curve, RegionMelanin};
 use serde::Serialize;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// rho within this of the truth where the photo shows body colour (one-knot curves).
@@ -197,26 +198,29 @@ fn base(name: &'static str, what: &'static str, regions: Vec<RegionMelanin>, ful
 pub fn cases(suite: Suite) -> Vec<Case> {
     let lin = |k: &[(f64, f64)]| Curve::Linear(k.to_vec());
     if suite == Suite::Quick {
-        // Small renders (128 px, 4 spp, 1200 strands). Only cases that pass today belong here
-        // (see the full suite for the rest).
+        // The full suite's darkness ladder, red, an ombre and two regions at a smaller size
+        // (8 spp instead of 16; the same 2000-strand swatch at 256 px), about 15 s in release on
+        // 2 cores.
+        let q = |c: Case| Case { spp: 8, ..c };
         return vec![
-            base("q_blonde", "blonde, grey card, png + noise", vec![constant("hair", 0.08, 0.05)], false),
-            Case {
+            q(base("q_blonde", "blonde, grey card, png + noise", vec![constant("hair", 0.08, 0.05)], true)),
+            q(base("q_brown", "brown, grey card, png + noise", vec![constant("hair", 0.20, 0.10)], true)),
+            q(base("q_black", "black (dark: truth within 2 std)", vec![constant("hair", 0.49, 0.02)], true)),
+            q(Case {
                 format: Format::Jpeg(85),
                 exposure: ExposureKind::Value,
-                ..base("q_red", "red, exposure given, jpeg 85 + noise", vec![constant("hair", 0.07, 0.30)], false)
-            },
-            Case {
+                ..base("q_red", "red, exposure given, jpeg 85 + noise", vec![constant("hair", 0.07, 0.30)], true)
+            }),
+            q(Case {
                 knots: 2,
                 ..base(
                     "q_ombre",
                     "ombre rho_e 0.20 -> 0.05, 2 knots",
                     vec![region("hair", lin(&[(0.0, 0.20), (1.0, 0.05)]), Curve::Constant(0.06), 0.1)],
-                    false,
+                    true,
                 )
-            },
-            base("q_two_regions", "two regions: blonde | brown", vec![constant("left", 0.08, 0.05), constant("right", 0.20, 0.10)], false),
-            base("q_black", "black (dark: truth within 2 std)", vec![constant("hair", 0.49, 0.02)], false),
+            }),
+            q(base("q_two_regions", "two regions: blonde | brown", vec![constant("left", 0.08, 0.05), constant("right", 0.20, 0.10)], true)),
         ];
     }
     let f = true;
@@ -382,12 +386,14 @@ pub struct SuiteReport {
     pub physics_seconds: f64,
     pub total_seconds: f64,
     pub cases: Vec<CaseReport>,
+    /// Checks across cases (issue 4: the std shrinks as the hair lightens); empty when met.
+    pub suite_failures: Vec<String>,
 }
 
 impl SuiteReport {
     /// True when no case failed (documented expected failures excepted).
     pub fn ok(&self) -> bool {
-        self.failed == 0
+        self.failed == 0 && self.suite_failures.is_empty()
     }
 }
 
@@ -407,7 +413,7 @@ pub fn run_suite(suite: Suite, opts: &RegressOptions, progress: &mut dyn FnMut(u
     };
     std::fs::create_dir_all(&root).map_err(|e| format!("cannot create {}: {e}", root.display()))?;
     let tp = Instant::now();
-    let physics = RenderPhysics::new(melanin_render::fiber::FiberParams::default());
+    let physics = Arc::new(RenderPhysics::new(melanin_render::fiber::FiberParams::default()));
     let physics_seconds = tp.elapsed().as_secs_f64();
     let mut reports = Vec::new();
     let n = list.len();
@@ -428,6 +434,7 @@ pub fn run_suite(suite: Suite, opts: &RegressOptions, progress: &mut dyn FnMut(u
         let _ = std::fs::remove_dir_all(&root);
     }
     result?;
+    let suite_failures = std_ladder(&list, &reports);
     let expected_failures = reports.iter().filter(|r| !r.pass && r.expected_failure.is_some()).count();
     let failed = reports.iter().filter(|r| !r.pass && r.expected_failure.is_none()).count();
     Ok(SuiteReport {
@@ -443,7 +450,36 @@ pub fn run_suite(suite: Suite, opts: &RegressOptions, progress: &mut dyn FnMut(u
         physics_seconds,
         total_seconds: t0.elapsed().as_secs_f64(),
         cases: reports,
+        suite_failures,
     })
+}
+
+/// Cases that differ only in their (constant) melanin: the darkness ladder of the std check.
+pub const LADDER: [&str; 8] = ["near_white", "blonde", "brown", "dark_brown", "black", "q_blonde", "q_brown", "q_black"];
+/// Slack of the std ladder: a darker case's std may fall below a lighter one's by this much.
+pub const LADDER_SLACK: f64 = 0.005;
+
+/// Issue 4: "std shrinks as the hair lightens". Over the ladder cases that ran, sorted by true
+/// rho_e, the fitted std of rho_e must not fall (beyond [`LADDER_SLACK`]) as rho_e grows.
+fn std_ladder(cases: &[Case], reports: &[CaseReport]) -> Vec<String> {
+    let mut v: Vec<(f64, f64, &str)> = Vec::new();
+    for (c, r) in cases.iter().zip(reports) {
+        if LADDER.contains(&c.name) && r.regions.len() == 1 {
+            v.push((r.regions[0].true_e[0], r.regions[0].std_e[0], c.name));
+        }
+    }
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out = Vec::new();
+    for i in 1..v.len() {
+        let lighter_max = v[..i].iter().map(|x| x.1).fold(0.0, f64::max);
+        if v[i].1 < lighter_max - LADDER_SLACK {
+            out.push(format!(
+                "std ladder: {} (rho_e {:.2}) reports std {:.3}, below the {:.3} of lighter hair: the std must shrink as the hair lightens",
+                v[i].2, v[i].0, v[i].1, lighter_max
+            ));
+        }
+    }
+    out
 }
 
 fn unique() -> u128 {
@@ -793,14 +829,14 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
 
 /// Runs one case in `dir` (created). Errors are failures of the machinery (a render or a
 /// file), not of the fit's accuracy, which the report carries.
-pub fn run_case(case: &Case, suite: Suite, dir: &Path, data_dir: &Path, physics: &RenderPhysics) -> Result<CaseReport, String> {
+pub fn run_case(case: &Case, suite: Suite, dir: &Path, data_dir: &Path, physics: &Arc<RenderPhysics>) -> Result<CaseReport, String> {
     let cp = prepare_case(case, dir, data_dir)?;
     let (sf, out, render_seconds, exposure_true, spec_path) = (&cp.scene, &cp.render, cp.render_seconds, cp.exposure_true, &cp.spec_path);
     let l = glam::DVec3::from_array(case.light).normalize();
     // The fitter refusing the spec or the photo is a failed case, not a broken suite.
     let fitted = FitSpec::from_file(spec_path, None).map_err(|e| e.to_string()).and_then(|spec| {
         let photo = Photo::open(&spec.photo).map_err(|e| e.to_string())?;
-        let state = run_fit(&spec, &photo, physics, SurrogateConfig::default(), &mut |_| {}).map_err(|e| e.to_string())?;
+        let state = fit_with_deadline(spec, photo.clone(), physics.clone(), FIT_TIMEOUT)?;
         Ok((photo, state))
     });
     let (photo, state) = match fitted {
@@ -866,6 +902,24 @@ pub fn run_case(case: &Case, suite: Suite, dir: &Path, data_dir: &Path, physics:
 
 fn photo_label(case: &Case) -> String {
     format!("{} {}x{} {} spp{}", case.format.label(), case.size, case.size, case.spp, if case.noise { " + noise" } else { "" })
+}
+
+/// Seconds a case's fit may take before the suite records it as failed and moves on.
+pub const FIT_TIMEOUT: f64 = 180.0;
+
+/// Runs the fit on its own thread and waits at most `timeout` seconds. A fit that does not
+/// finish is abandoned (its thread runs on until the process ends) and reported as an error.
+fn fit_with_deadline(spec: FitSpec, photo: Photo, physics: Arc<RenderPhysics>, timeout: f64) -> Result<FitState, String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let r = run_fit(&spec, &photo, physics.as_ref(), SurrogateConfig::default(), &mut |_| {}).map_err(|e| e.to_string());
+        let _ = tx.send(r);
+    });
+    match rx.recv_timeout(std::time::Duration::from_secs_f64(timeout)) {
+        Ok(r) => r,
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Err(format!("the fit did not finish within {timeout:.0} s (abandoned)")),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Err("the fit panicked".into()),
+    }
 }
 
 /// Compares one region's fit with its truth (module doc, tolerances); appends failures.
@@ -979,54 +1033,75 @@ pub fn image_delta_e(a: &[[f64; 3]], b: &[[f64; 3]], coverage: &[f64], gain: f64
     }
 }
 
-fn fmt_list(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ")
-}
-
-fn verdict_of(c: &CaseReport) -> String {
-    if c.pass {
-        "pass".into()
-    } else if let Some(why) = &c.expected_failure {
-        format!("expected failure ({why}): {}", c.failures.join("; "))
-    } else {
-        format!("FAIL: {}", c.failures.join("; "))
-    }
-}
-
-/// The table of a suite: one row per region of each case (true and fitted values at the knots,
-/// std, errors, Delta E00, times, verdict).
-pub fn table(report: &SuiteReport) -> String {
-    let mut s = String::new();
-    s += &format!(
-        "{:<15} {:<6} {:<17} {:<17} {:<17} {:<17} {:>13} {:>13} {:>6} {:>6} {:>6} {:>6}  {}\n",
-        "case", "region", "true rho_e", "fit rho_e", "true rho_p", "fit rho_p", "err e", "err p", "dE fit", "dE rr", "render", "fit", "verdict"
-    );
+/// The rows of the suite table: one per knot of each region (true and fitted values with std),
+/// the errors, Delta E00 and times on the first row of a case.
+fn table_cells(report: &SuiteReport) -> (Vec<&'static str>, Vec<Vec<String>>) {
+    let head = vec![
+        "case", "region", "t", "true rho_e", "fit rho_e", "true rho_p", "fit rho_p", "err e", "err p", "dE fit", "dE rerender", "render s", "fit s", "verdict",
+    ];
+    let mut rows = Vec::new();
     for c in &report.cases {
+        let verdict = if c.pass {
+            "pass".to_string()
+        } else if c.expected_failure.is_some() {
+            "expected failure".to_string()
+        } else {
+            "FAIL".to_string()
+        };
         if c.regions.is_empty() {
-            s += &format!("{:<15} {:<6} {}\n", c.name, "-", verdict_of(c));
+            let mut r = vec![String::new(); head.len()];
+            r[0] = c.name.clone();
+            r[13] = verdict;
+            rows.push(r);
+            continue;
         }
-        for (i, r) in c.regions.iter().enumerate() {
-            let fe = format!("{} +-{}", fmt_list(&r.fit_e), fmt_list(&r.std_e));
-            let fp = format!("{} +-{}", fmt_list(&r.fit_p), fmt_list(&r.std_p));
-            let err = |v: f64| if v.is_nan() { "dark".to_string() } else { format!("{v:.3} {}", r.metric) };
-            let verdict = if i > 0 { String::new() } else { verdict_of(c) };
-            s += &format!(
-                "{:<15} {:<6} {:<17} {:<17} {:<17} {:<17} {:>13} {:>13} {:>6} {:>6} {:>6} {:>6}  {}\n",
-                if i == 0 { c.name.as_str() } else { "" },
-                r.name,
-                fmt_list(&r.true_e),
-                fe,
-                fmt_list(&r.true_p),
-                fp,
-                err(r.err_e),
-                err(r.err_p),
-                if i == 0 { format!("{:.2}", c.delta_e00_fit) } else { String::new() },
-                if i == 0 { c.delta_e00_rerender.map_or("-".into(), |v| format!("{v:.2}")) } else { String::new() },
-                if i == 0 { format!("{:.2}", c.render_seconds) } else { String::new() },
-                if i == 0 { format!("{:.3}", c.fit_seconds) } else { String::new() },
-                verdict
-            );
+        for (i, reg) in c.regions.iter().enumerate() {
+            for k in 0..reg.knots_t.len() {
+                let first = i == 0 && k == 0;
+                let err = |v: f64| if v.is_nan() { "dark".to_string() } else { format!("{v:.3} {}", reg.metric) };
+                rows.push(vec![
+                    if first { c.name.clone() } else { String::new() },
+                    if k == 0 { reg.name.clone() } else { String::new() },
+                    if reg.knots_t.len() > 1 { format!("{:.2}", reg.knots_t[k]) } else { "all".into() },
+                    format!("{:.3}", reg.true_e[k]),
+                    format!("{:.3} +- {:.3}", reg.fit_e[k], reg.std_e[k]),
+                    format!("{:.3}", reg.true_p[k]),
+                    format!("{:.3} +- {:.3}", reg.fit_p[k], reg.std_p[k]),
+                    if k == 0 { err(reg.err_e) } else { String::new() },
+                    if k == 0 { err(reg.err_p) } else { String::new() },
+                    if first { format!("{:.2}", c.delta_e00_fit) } else { String::new() },
+                    if first { c.delta_e00_rerender.map_or("-".into(), |v| format!("{v:.2}")) } else { String::new() },
+                    if first { format!("{:.1}", c.render_seconds) } else { String::new() },
+                    if first { format!("{:.2}", c.fit_seconds) } else { String::new() },
+                    if first { verdict.clone() } else { String::new() },
+                ]);
+            }
         }
+    }
+    (head, rows)
+}
+
+/// Failures, notes and the summary line (what `--quiet` prints).
+pub fn summary(report: &SuiteReport) -> String {
+    let mut s = String::new();
+    for c in report.cases.iter().filter(|c| !c.pass) {
+        s += &format!(
+            "{} {}: {}{}\n",
+            if c.expected_failure.is_some() { "expected failure" } else { "FAIL" },
+            c.name,
+            c.failures.join("; "),
+            c.expected_failure.as_ref().map_or(String::new(), |w| format!(" ({w})"))
+        );
+    }
+    for c in &report.cases {
+        for r in &c.regions {
+            if r.std_e.iter().chain(&r.std_p).any(|&v| 2.0 * v >= 1.0) {
+                s += &format!("note: {} region {}: a std of 0.5 or more says nothing (2 std spans all of [0, 1]): the dark-hair check passes trivially there\n", c.name, r.name);
+            }
+        }
+    }
+    for f in &report.suite_failures {
+        s += &format!("SUITE FAIL: {f}\n");
     }
     s += &format!(
         "{} passed, {} failed{} of {} ({} suite, {:.1} s; fitter physics table {:.2} s once)\n",
@@ -1039,6 +1114,45 @@ pub fn table(report: &SuiteReport) -> String {
         report.physics_seconds
     );
     s
+}
+
+/// The table of a suite (plain text, aligned columns), failures and notes below it.
+pub fn table(report: &SuiteReport) -> String {
+    let (head, rows) = table_cells(report);
+    let mut w: Vec<usize> = head.iter().map(|h| h.len()).collect();
+    for r in &rows {
+        for (i, c) in r.iter().enumerate() {
+            w[i] = w[i].max(c.chars().count());
+        }
+    }
+    let line = |cells: Vec<String>| -> String {
+        let mut l = String::new();
+        for (i, c) in cells.iter().enumerate() {
+            let pad = w[i] - c.chars().count();
+            // Numbers right-aligned, names left-aligned.
+            if i <= 1 || i == cells.len() - 1 {
+                l += &format!("{c}{}  ", " ".repeat(pad));
+            } else {
+                l += &format!("{}{c}  ", " ".repeat(pad));
+            }
+        }
+        l.trim_end().to_string() + "\n"
+    };
+    let mut s = line(head.iter().map(|h| h.to_string()).collect());
+    for r in rows {
+        s += &line(r);
+    }
+    s + &summary(report)
+}
+
+/// The same table in Markdown (for the README).
+pub fn table_markdown(report: &SuiteReport) -> String {
+    let (head, rows) = table_cells(report);
+    let mut s = format!("| {} |\n|{}|\n", head.join(" | "), head.iter().map(|_| "---").collect::<Vec<_>>().join("|"));
+    for r in rows {
+        s += &format!("| {} |\n", r.join(" | "));
+    }
+    s + "\n" + &summary(report).lines().map(|l| format!("{l}  \n")).collect::<String>()
 }
 
 #[cfg(test)]
@@ -1118,5 +1232,54 @@ mod tests {
         assert_eq!(snap2(3.456), 3.5);
         assert!((snap2(0.01234) - 0.012).abs() < 1e-15);
         assert_eq!(snap2(123.0), 120.0);
+    }
+    fn report_with(name: &str, true_e: f64, std_e: f64) -> CaseReport {
+        CaseReport {
+            name: name.into(),
+            what: String::new(),
+            pass: true,
+            failures: vec![],
+            expected_failure: None,
+            regions: vec![RegionReport {
+                name: "hair".into(),
+                knots_t: vec![0.0],
+                true_e: vec![true_e],
+                true_p: vec![0.05],
+                fit_e: vec![true_e],
+                fit_p: vec![0.05],
+                std_e: vec![std_e],
+                std_p: vec![0.01],
+                t_range: [0.0, 1.0],
+                metric: "abs",
+                err_e: 0.0,
+                err_p: 0.0,
+                dark_z: f64::NAN,
+                body_fraction: 1.0,
+            }],
+            delta_e00_fit: 0.0,
+            delta_e00_rerender: None,
+            render_seconds: 0.0,
+            fit_seconds: 0.0,
+            rerender_seconds: None,
+            exposure_true: 1.0,
+            exposure_fit: [1.0; 3],
+            exposure_source: String::new(),
+            light_true: [0.0, 0.0, 1.0],
+            light_fit: [0.0, 0.0, 1.0],
+            photo: String::new(),
+            warnings: vec![],
+        }
+    }
+
+    #[test]
+    fn std_ladder_requires_std_to_grow_with_darkness() {
+        let all = cases(Suite::Full);
+        let pick: Vec<Case> = ["blonde", "brown", "black", "red"].iter().map(|n| all.iter().find(|c| c.name == *n).unwrap().clone()).collect();
+        let good = vec![report_with("blonde", 0.08, 0.01), report_with("brown", 0.2, 0.03), report_with("black", 0.49, 0.3), report_with("red", 0.07, 0.5)];
+        assert!(std_ladder(&pick, &good).is_empty(), "red is not on the ladder");
+        let bad = vec![report_with("blonde", 0.08, 0.01), report_with("brown", 0.2, 0.05), report_with("black", 0.49, 0.02), report_with("red", 0.07, 0.5)];
+        let f = std_ladder(&pick, &bad);
+        assert_eq!(f.len(), 1, "{f:?}");
+        assert!(f[0].contains("black"), "{f:?}");
     }
 }
