@@ -441,8 +441,9 @@ impl FitState {
                     let mut v = (ph.specular - 1.0) * r_lobe * dw[0];
                     // As in Objective::response: no negative radiance.
                     for (j, w) in dw.iter().enumerate() {
-                        v += w * (light[j].eval(s[c]) + ph.ambient * self.tables.ambient[j].eval(s[c]));
+                        v += w * light[j].eval(s[c]);
                     }
+                    v += ph.ambient * self.tables.ambient.eval(s[c]);
                     ph.exposure[c] * v.max(0.0)
                 });
                 (p.index, v)
@@ -483,7 +484,7 @@ mod tests {
             let s = melanin_render::absorption::sigma_a_rho(rho_e(t), rho_p(t));
             let v = s.map(|sc| {
                 let l = &tabs.light[bin].as_ref().unwrap();
-                (0..cfg.layers).map(|j| dw[j] * (l[j].eval(sc) + 0.03 * tabs.ambient[j].eval(sc))).sum::<f64>() * x
+                ((0..cfg.layers).map(|j| dw[j] * l[j].eval(sc)).sum::<f64>() + 0.03 * tabs.ambient.eval(sc)) * x
             });
             for xx in 0..w {
                 // Strand texture: mean 1 over each 4 px period, so crop means are unbiased.

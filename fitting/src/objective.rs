@@ -179,8 +179,8 @@ pub struct Objective<'a> {
     pub specular_fixed: f64,
     /// Cosine of the light to the reference patch normal (+z).
     pub card_cos: f64,
-    /// Ambient tables per stored layer (merged with the light's when the depth is fixed).
-    pub ambient_tabs: Vec<Table1D>,
+    /// The ambient table (its per-direction occlusion integrated in, see surrogate.rs).
+    pub ambient_tab: Table1D,
     /// With the depth fixed: the weight of the directly lit layer (tables merged).
     pub merged_lit: Option<f64>,
     eps: f64,
@@ -199,14 +199,13 @@ impl<'a> Objective<'a> {
         let maxo = obs.iter().flat_map(|o| o.mean).fold(0.0f64, f64::max);
         let eps = (1e-3 * maxo).max(1e-9);
         let card_cos = tables.light_dir.z.max(0.0);
-        let (mut obs, mut ambient_tabs, mut merged_lit) = (obs, tables.ambient.clone(), None);
+        let (mut obs, ambient_tab, mut merged_lit) = (obs, tables.ambient.clone(), None);
         if layout.depth.is_none() {
             let dw = depth_weights(depth_fixed, tables.config.layers);
             let merge = |t: &[Table1D]| Table1D::combine(&tables.grid, dw.iter().copied().zip(t.iter()));
             for o in &mut obs {
                 o.light = vec![merge(&o.light)];
             }
-            ambient_tabs = vec![merge(&tables.ambient)];
             merged_lit = Some(dw[0]);
         }
         Objective {
@@ -218,7 +217,7 @@ impl<'a> Objective<'a> {
             ambient_fixed,
             specular_fixed,
             card_cos,
-            ambient_tabs,
+            ambient_tab,
             merged_lit,
             eps,
         }
@@ -293,8 +292,11 @@ impl<'a> Objective<'a> {
         let mut v = (ph.specular - 1.0) * r_lobe * lit;
         for (j, w) in dw.iter().enumerate() {
             if *w > 0.0 {
-                v += w * (light[j].eval(s) + ambient * self.ambient_tabs[j].eval(s));
+                v += w * light[j].eval(s);
             }
+        }
+        if ambient > 0.0 {
+            v += ambient * self.ambient_tab.eval(s);
         }
         // A weakened R lobe (specular < 1) must not take the radiance below 0.
         v.max(0.0)

@@ -19,9 +19,12 @@
 //!   `n_fibres = n`. Tables are kept per n so that D can be fitted;
 //! * an ambient term: a uniform environment of radiance W over the camera's half-space
 //!   (z > 0; behind the hair there is more hair or the head). Its response per unit W,
-//!   integral of shade(wi) over the half-space, is tabulated too. For the view along +z that
-//!   integral does not depend on the in-plane angle of the strand (the half-space is symmetric
-//!   about z), only on the tilt, so one ambient table serves all angle bins.
+//!   integral of shade(wi) over the half-space, is tabulated too, with the occlusion of each
+//!   ambient direction by the hair in front of the fibre ([`ambient_depth`]: few fibres toward
+//!   the camera, many toward grazing directions across the strands, few along them). For the
+//!   view along +z that integral does not depend on the in-plane angle of the strand (the
+//!   half-space is symmetric about z and the occlusion law is written in the strand's own
+//!   in-plane axes), only on the tilt, so one ambient table serves all angle bins.
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -211,8 +214,9 @@ pub struct Tables {
     pub light: Vec<Option<Vec<Table1D>>>,
     /// Per angle bin: the R lobe alone (first layer), averaged over the tilt.
     pub r_lobe: Vec<f64>,
-    /// Per depth layer: response to a uniform ambient radiance over the camera half-space.
-    pub ambient: Vec<Table1D>,
+    /// Response to a uniform ambient radiance over the camera half-space, with each direction's
+    /// own occlusion ([`ambient_depth`]) integrated in (one table for all bins and depths).
+    pub ambient: Table1D,
 }
 
 /// Builds the tables for the bins marked in `needed` (length `config.angle_bins`).
@@ -238,9 +242,30 @@ fn eval_curve(physics: &dyn PixelPhysics, grid: &SigmaGrid, tr: &[[f64; 3]], wi:
     v
 }
 
-/// The ambient tables (per depth layer): they do not depend on the light direction, so a search
-/// over light directions builds them once.
-pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Vec<Table1D> {
+/// Mean number of fibres in front of a visible fibre point toward an ambient direction `d`
+/// (camera space, d.z > 0), for a strand along +x in the image plane:
+/// D(d) = DEFAULT_DEPTH (OFFSET + |d_y| / d_z + ALONG |d_x| / d_z) / g_ref,
+/// the count growing with the sideways offset of the path ACROSS the strands (|d_y| / d_z per
+/// unit depth) and barely ALONG them. g_ref is the bracket at the light the depth default was
+/// calibrated at (33.3 deg off the view, 0.357 across and 0.536 along), so the law equals the
+/// light's depth default there and follows it when DEFAULT_DEPTH is re-measured. OFFSET and
+/// ALONG were measured by shadow rays on the regress swatch (fitting/examples/occlusion.rs):
+/// mean counts 0.47 toward the camera, 0.95 / 1.94 / 3.93 / 10.9 at 30 / 60 / 75 / 85 deg
+/// across the strands and 0.48 / 0.54 / 0.67 / 1.44 along them; P(n) stays geometric.
+pub fn ambient_depth(d: DVec3) -> f64 {
+    let dz = d.z.max(0.02);
+    let g = |x: f64, y: f64, z: f64| AMBIENT_DEPTH_OFFSET + y.abs() / z + AMBIENT_DEPTH_ALONG * x.abs() / z;
+    crate::spec::DEFAULT_DEPTH * g(d.x, d.y, dz) / g(0.45, 0.3, 0.84)
+}
+/// Occluding fibres toward the camera in units of the across-strand slope (0.47 / 0.87): see
+/// [`ambient_depth`]. It comes from the renderer's shadow rays starting at the fibre axis.
+pub const AMBIENT_DEPTH_OFFSET: f64 = 0.54;
+/// Growth of the count along the strands relative to across them: see [`ambient_depth`].
+pub const AMBIENT_DEPTH_ALONG: f64 = 0.06;
+
+/// The ambient table: it does not depend on the light direction, so a search over light
+/// directions builds it once.
+pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Table1D {
     let grid = SigmaGrid::new(config.sigma_nodes);
     let tr = triples(&grid);
     let tilts = tilt_quadrature(config.tilt_nodes, config.tilt_spread);
@@ -258,27 +283,32 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Vec
         }
     }
     let items: Vec<(usize, usize)> = (0..config.layers).flat_map(|j| (0..dirs.len()).map(move |d| (j, d))).collect();
-    let parts: Vec<(usize, Vec<f64>)> = items
+    let parts: Vec<Vec<f64>> = items
         .par_iter()
         .map(|&(j, d)| {
             let (w_dir, dw) = dirs[d];
+            // P(n = j) of this direction's occlusion.
+            let pj = depth_weights(ambient_depth(w_dir), config.layers)[j];
             let mut acc = vec![0.0; grid.n];
+            if pj < 1e-4 {
+                return acc;
+            }
             for &(tau, tw) in &tilts {
                 let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), j as f64);
                 for (a, v) in acc.iter_mut().zip(c) {
-                    *a += dw * tw * sanitize(v);
+                    *a += pj * dw * tw * sanitize(v);
                 }
             }
-            (j, acc)
+            acc
         })
         .collect();
-    let mut amb = vec![vec![0.0; grid.n]; config.layers];
-    for (j, v) in parts {
-        for (a, b) in amb[j].iter_mut().zip(v) {
+    let mut amb = vec![0.0; grid.n];
+    for v in parts {
+        for (a, b) in amb.iter_mut().zip(v) {
             *a += b;
         }
     }
-    amb.into_iter().map(|v| Table1D::new(&grid, v)).collect()
+    Table1D::new(&grid, amb)
 }
 
 /// Builds the light tables for the bins marked in `needed`, with given ambient tables.
@@ -287,7 +317,7 @@ pub fn build_tables_with_ambient(
     light_dir: DVec3,
     needed: &[bool],
     config: SurrogateConfig,
-    ambient: Vec<Table1D>,
+    ambient: Table1D,
 ) -> Tables {
     let grid = SigmaGrid::new(config.sigma_nodes);
     let wo = DVec3::Z;
