@@ -2,7 +2,8 @@
 //! CLI glue only; the fit lives in melanin-fitting.
 
 use crate::cli_error::{write_stdout, CliError};
-use melanin_fitting::fit::{run_fit, FitState};
+use melanin_fitting::fit::{run_fit_with, FitState};
+use melanin_fitting::solver::FitOptions;
 use melanin_fitting::photo::Photo;
 use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::spec::FitSpec;
@@ -64,6 +65,15 @@ pub struct Args {
     /// Also write the root-to-tip curves with uncertainty bands.
     #[arg(long, value_name = "OUT.png")]
     plot: Option<PathBuf>,
+
+    /// Extra random starts of the optimiser, each run to convergence (seeded: deterministic);
+    /// the answer is the best of all starts, and the spread of the starts' end points is printed.
+    #[arg(long = "starts", value_name = "N", default_value_t = 0)]
+    starts: usize,
+
+    /// Seed of the random starts.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    seed: u64,
 
     /// Print nothing but errors (no progress, no summary).
     #[arg(long, conflicts_with = "verbose")]
@@ -135,7 +145,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
     times.push(("fibre model (dual-scattering table)".into(), t.elapsed().as_secs_f64()));
 
     let cpu0 = cpu_seconds();
-    let state: FitState = run_fit(&spec, &photo, &physics, SurrogateConfig::default(), &mut |stage| {
+    if args.starts > 1000 {
+        return Err(CliError::usage(format!("--starts {}: at most 1000", args.starts)));
+    }
+    let opts = FitOptions { random_starts: args.starts, seed: args.seed };
+    let state: FitState = run_fit_with(&spec, &photo, &physics, SurrogateConfig::default(), opts, &mut |stage| {
         bar.set_message(stage.to_string())
     })
     .map_err(|e| CliError::usage(e.to_string()))?;
@@ -185,6 +199,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         quality.delta_e00_mean,
         quality.delta_e00_p95
     );
+    if !state.random_starts.is_empty() {
+        out += &starts_summary(&state);
+    }
     for w in &state.warnings {
         out += &format!("warning: {w}\n");
     }
@@ -206,6 +223,32 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     out += &format!("wrote {}\n", args.output.display());
     write_stdout(&out)
+}
+
+/// The spread of the random starts' end points: per region and knot, the largest distance of a
+/// start's rho_e and rho_p from the answer, and how many starts ended within 0.01 of it.
+fn starts_summary(state: &FitState) -> String {
+    let n = state.random_starts.len();
+    let mut out = format!("random starts: {n} (seed given by --seed); spread of their end points from the answer:\n");
+    for (r, reg) in state.regions.iter().enumerate() {
+        for k in 0..reg.knots_t.len() {
+            let de = state.random_starts.iter().map(|s| (s.rho_e[r][k] - reg.rho_e[k]).abs()).fold(0.0f64, f64::max);
+            let dp = state.random_starts.iter().map(|s| (s.rho_p[r][k] - reg.rho_p[k]).abs()).fold(0.0f64, f64::max);
+            out += &format!("  \"{}\" t {:.2}: max |d rho_e| {:.4}, max |d rho_p| {:.4}\n", reg.name, reg.knots_t[k], de, dp);
+        }
+    }
+    let close = state
+        .random_starts
+        .iter()
+        .filter(|s| {
+            state.regions.iter().enumerate().all(|(r, reg)| {
+                (0..reg.knots_t.len()).all(|k| (s.rho_e[r][k] - reg.rho_e[k]).abs() <= 0.01 && (s.rho_p[r][k] - reg.rho_p[k]).abs() <= 0.01)
+            })
+        })
+        .count();
+    let worst = state.random_starts.iter().map(|s| s.cost - state.best_cost).fold(0.0f64, f64::max);
+    out += &format!("  {close} of {n} within 0.01 of the answer in every knot; largest cost above the best {worst:.3}\n");
+    out
 }
 
 /// User + system CPU seconds of this process so far (Linux /proc; None elsewhere). Printed by

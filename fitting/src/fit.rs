@@ -5,7 +5,7 @@
 use crate::binning::{needed_bins, observations, region_geometry, t_bins, BinSpec, RegionGeometry};
 use crate::objective::{knot_ts, ExposureModel, Layout, Objective, Physical, AMBIENT_PRIOR};
 use crate::photo::Photo;
-use crate::solver::solve;
+use crate::solver::{solve, solve_with, FitOptions};
 use crate::spec::{default_depth, region_pixels, Ambient, Depth, Exposure, FitSpec, Light, SpecError, Specular};
 use crate::surrogate::{build_ambient, build_tables_with_ambient, depth_weights, PixelPhysics, SurrogateConfig, Tables};
 use crate::uncertainty::{gauss_newton, rho_std};
@@ -54,6 +54,16 @@ pub struct ObservationReport {
     pub predicted: [f64; 3],
 }
 
+/// Where one random start of the solver ended ([`FitOptions::random_starts`]).
+#[derive(Clone, Debug)]
+pub struct StartEnd {
+    /// rho_e and rho_p at the knots, per region: [region][knot].
+    pub rho_e: Vec<Vec<f64>>,
+    pub rho_p: Vec<Vec<f64>>,
+    /// Its cost, and the cost of the answer (the best of all starts).
+    pub cost: f64,
+}
+
 /// Everything a fit produced; result.rs writes it as `melanin-fit/1`, compare.rs draws it.
 pub struct FitState {
     pub spec: FitSpec,
@@ -71,6 +81,13 @@ pub struct FitState {
     pub exposure_source: &'static str,
     /// Relative std of the exposure (0 when given).
     pub exposure_rel_std: f64,
+    /// "given" (spec `model.ambient` a number) or "fitted".
+    pub ambient_source: &'static str,
+    /// Std of ln(ambient) (0 when given): 0.1 is 10%.
+    pub ambient_log_std: f64,
+    /// End points of the random starts (empty unless asked for), and the cost of the answer.
+    pub random_starts: Vec<StartEnd>,
+    pub best_cost: f64,
     /// Mean squared weighted residual of the data (1 = as good as the noise model expects).
     pub loss: f64,
     pub iterations: u64,
@@ -102,12 +119,25 @@ struct Prepared {
     pixels: Vec<(usize, usize)>,
 }
 
-/// Runs the fit. `progress(stage)` is called as each stage starts.
+/// Runs the fit with the default (deterministic) starts. `progress(stage)` is called as each
+/// stage starts.
 pub fn run_fit(
     spec: &FitSpec,
     photo: &Photo,
     physics: &dyn PixelPhysics,
     config: SurrogateConfig,
+    progress: &mut dyn FnMut(&str),
+) -> Result<FitState, FitError> {
+    run_fit_with(spec, photo, physics, config, FitOptions::default(), progress)
+}
+
+/// [`run_fit`] with solver options (seeded random starts, see solver.rs).
+pub fn run_fit_with(
+    spec: &FitSpec,
+    photo: &Photo,
+    physics: &dyn PixelPhysics,
+    config: SurrogateConfig,
+    opts: FitOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<FitState, FitError> {
     let t_all = Instant::now();
@@ -228,9 +258,21 @@ pub fn run_fit(
 
     progress("optimise");
     let obj = Objective::new(obs, &tables, layout.clone(), exposure_model, depth_for(light_dir), ambient0, specular0);
-    let sol = solve(&obj, &base_for(&obj), false);
+    let sol = solve_with(&obj, &base_for(&obj), false, opts);
     let ph = obj.physical(&sol.params);
-    stage("optimisation", &mut t, &mut times);
+    let random_starts: Vec<StartEnd> = sol
+        .random
+        .iter()
+        .map(|(p, c)| {
+            let q = obj.physical(p);
+            StartEnd { rho_e: q.rho_e, rho_p: q.rho_p, cost: *c }
+        })
+        .collect();
+    stage(
+        &if opts.random_starts > 0 { format!("optimisation ({} random starts)", opts.random_starts) } else { "optimisation".into() },
+        &mut t,
+        &mut times,
+    );
 
     progress("uncertainty");
     let unc = gauss_newton(&obj, &sol.params);
@@ -284,6 +326,19 @@ pub fn run_fit(
         ));
     }
     let exposure_rel_std = layout.exposure.map(|i| unc.std_q[i]).unwrap_or(0.0);
+    let ambient_log_std = layout.ambient.map(|i| unc.std_q[i]).unwrap_or(0.0);
+    // The ambient level is pinned only where the scene shows light that the key light cannot
+    // explain (shadowed hair, several strand directions, a card AND a given exposure); a flat
+    // swatch under one light mostly leaves it to its prior. Say so when the data did not
+    // narrow the prior at least by half.
+    if layout.ambient.is_some() && ambient_log_std > 0.5 * AMBIENT_PRIOR.1 {
+        warnings.push(format!(
+            "ambient unidentified: the photo hardly constrains the ambient level; it was fitted as {:.3} of the light (x/ {:.1} at 1 std) mostly from its prior ({} x/ 10); the melanin std includes that uncertainty; give `model.ambient` if the scene's ambient-to-key ratio is known",
+            ph.ambient,
+            ambient_log_std.exp(),
+            AMBIENT_PRIOR.0
+        ));
+    }
     stage("uncertainty", &mut t, &mut times);
 
     let pred = obj.predict(&ph);
@@ -387,6 +442,10 @@ pub fn run_fit(
         light_source,
         exposure_source,
         exposure_rel_std,
+        ambient_source: if layout.ambient.is_some() { "fitted" } else { "given" },
+        ambient_log_std,
+        random_starts,
+        best_cost: sol.cost,
         loss,
         iterations: sol.iterations,
         seconds: t_all.elapsed().as_secs_f64(),

@@ -18,7 +18,7 @@
 //!   "exposure": {"value": E, "rel_std": s, "source": "value" | "reference" | "highlights"},
 //!   "white_balance": [r, g, b],
 //!   "light": {"direction": [x, y, z], "source": "given" | "flash" | "fitted"},
-//!   "ambient": a, "depth": D,
+//!   "ambient": a, "ambient_fit": {"source": "given" | "fitted", "log_std": s}, "depth": D,
 //!   "loss": L, "iterations": N, "seconds": S,
 //!   "quality": {"delta_e00_mean": m, "delta_e00_p95": p},
 //!   "warnings": ["...", ...]
@@ -103,6 +103,13 @@ pub struct QualityJson {
     pub delta_e00_p95: f64,
 }
 
+/// How the ambient level was known: given by the spec, or fitted (with the std of its log).
+#[derive(Serialize)]
+pub struct AmbientJson {
+    pub source: &'static str,
+    pub log_std: f64,
+}
+
 #[derive(Serialize)]
 pub struct FitJson {
     pub schema: &'static str,
@@ -114,6 +121,7 @@ pub struct FitJson {
     pub white_balance: [f64; 3],
     pub light: LightJson,
     pub ambient: f64,
+    pub ambient_fit: AmbientJson,
     pub depth: f64,
     pub loss: f64,
     pub iterations: u64,
@@ -188,6 +196,7 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
         white_balance: state.white_balance().map(r6),
         light: LightJson { direction: [r6(d.x), r6(d.y), r6(d.z)], source: state.light_source },
         ambient: r6(state.physical.ambient),
+        ambient_fit: AmbientJson { source: state.ambient_source, log_std: r6(state.ambient_log_std) },
         depth: r6(state.physical.depth),
         loss: r6(state.loss),
         iterations: state.iterations,

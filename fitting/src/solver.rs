@@ -13,8 +13,18 @@
 //! bins around it. With exposure "auto" the exposure is not known, so a few exposures spanning
 //! the feasible range are tried and the best two kept. Because eumelanin and pheomelanin trade
 //! off (both darken, with different hues), a second start with more pheomelanin guards against
-//! the local minimum on the other side. Everything is deterministic: no random starts, and the
-//! finite-difference gradient is evaluated in a fixed order.
+//! the local minimum on the other side. Everything is deterministic: the finite-difference
+//! gradient is evaluated in a fixed order, and the optional random starts ([`FitOptions`],
+//! `melanin fit --starts N --seed S`) come from a seeded generator, so the same seed gives the
+//! same fit. By default there are none.
+//!
+//! Random starts (issue 5: "20 random starts of the fit agree"): each draws every knot's rho_e
+//! and rho_p uniformly in [[`START_FLOOR`], [`RANDOM_RHO_MAX`]] and, for the fitted nuisance
+//! parameters, a base of the deterministic ones (exposure candidate, ambient, R scale) with a
+//! log-uniform factor in [1/3, 3] on the exposure and the ambient; each runs L-BFGS to
+//! convergence on its own. The answer is the best of all starts (deterministic and random);
+//! every random start's end point is kept ([`Solution::random`]) so that their agreement can
+//! be checked and reported.
 use crate::objective::{curve, knot_ts, Objective, Physical};
 use argmin::core::{CostFunction, Error, Executor, Gradient, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -26,6 +36,18 @@ pub const START_FLOOR: f64 = 0.03;
 /// Iteration cap of one L-BFGS run.
 pub const MAX_ITERS: u64 = 120;
 
+/// Upper end of the random start draws of rho.
+pub const RANDOM_RHO_MAX: f64 = 0.7;
+
+/// Options of the optimiser (default: the deterministic starts only).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FitOptions {
+    /// Extra random starts, each run to convergence (0 = none).
+    pub random_starts: usize,
+    /// Seed of the random starts.
+    pub seed: u64,
+}
+
 /// The best solution found.
 #[derive(Clone, Debug)]
 pub struct Solution {
@@ -34,6 +56,8 @@ pub struct Solution {
     /// L-BFGS iterations summed over all starts.
     pub iterations: u64,
     pub starts: usize,
+    /// End point and cost of every random start, in draw order.
+    pub random: Vec<(Vec<f64>, f64)>,
 }
 
 struct Problem<'o, 'a> {
@@ -94,6 +118,29 @@ pub fn lbfgs(obj: &Objective, p0: Vec<f64>, max_iters: u64) -> (Vec<f64>, f64, u
         _ => (p0, c0, 0),
     }
 }
+
+/// L-BFGS to convergence, restarted (fresh curvature memory) from where it stopped while a
+/// restart still lowers the cost by more than 1e-9 relative, at most [`RESTARTS`] times. A
+/// start far out on a plateau (black hair, rho near 1) can end a run early with a line search
+/// that finds no decrease along a stale quasi-Newton direction; a restart goes downhill again.
+pub fn lbfgs_restarted(obj: &Objective, p0: Vec<f64>, max_iters: u64) -> (Vec<f64>, f64, u64) {
+    let (mut p, mut c, mut iters) = lbfgs(obj, p0, max_iters);
+    for _ in 0..RESTARTS {
+        let (q, d, it) = lbfgs(obj, p.clone(), max_iters);
+        iters += it;
+        let better = d < c - 1e-9 * c.abs().max(1e-300);
+        if d <= c {
+            p = q;
+            c = d;
+        }
+        if !better {
+            break;
+        }
+    }
+    (p, c, iters)
+}
+/// Restarts of [`lbfgs_restarted`].
+pub const RESTARTS: usize = 4;
 
 /// The start for given exposure / ambient / depth: the absorption inverse per bin, spread to
 /// the knots. `pheo_boost` raises every rho_p start to at least that value (second start).
@@ -166,6 +213,12 @@ pub fn invert(f: impl Fn(f64) -> f64, target: f64) -> f64 {
 /// and depth. With `obj.layout.exposure` set, exposure candidates are tried as well. `quick`
 /// (the light search) runs only the two best starts, with fewer iterations.
 pub fn solve(obj: &Objective, base: &Physical, quick: bool) -> Solution {
+    solve_with(obj, base, quick, FitOptions::default())
+}
+
+/// [`solve`] with options: `opts.random_starts` seeded random starts besides the deterministic
+/// ones (module doc).
+pub fn solve_with(obj: &Objective, base: &Physical, quick: bool, opts: FitOptions) -> Solution {
     let mut bases = vec![base.clone()];
     if obj.layout.exposure.is_some() {
         bases = exposure_candidates(obj, base);
@@ -225,7 +278,42 @@ pub fn solve(obj: &Objective, base: &Physical, quick: bool) -> Solution {
             cost = c;
         }
     }
-    Solution { params, cost, iterations: iters, starts: n }
+    let mut random = Vec::with_capacity(opts.random_starts);
+    for i in 0..opts.random_starts {
+        let p0 = obj.encode(&random_start(obj, &bases, opts.seed, i as u64));
+        let (p, c, it) = lbfgs_restarted(obj, p0, MAX_ITERS);
+        iters += it;
+        if c < cost {
+            params = p.clone();
+            cost = c;
+        }
+        random.push((p, c));
+    }
+    Solution { params, cost, iterations: iters, starts: n + opts.random_starts, random }
+}
+
+/// Random start `index` under `seed` (module doc).
+fn random_start(obj: &Objective, bases: &[Physical], seed: u64, index: u64) -> Physical {
+    let mut rng = melanin_render::generate::Rng::for_item(seed, index);
+    let b = &bases[((rng.next_f64() * bases.len() as f64) as usize).min(bases.len() - 1)];
+    let mut ph = b.clone();
+    let l = &obj.layout;
+    let mut draw = || START_FLOOR + (RANDOM_RHO_MAX - START_FLOOR) * rng.next_f64();
+    for r in 0..l.regions {
+        for k in 0..l.knots {
+            ph.rho_e[r][k] = draw();
+            ph.rho_p[r][k] = draw();
+        }
+    }
+    let mut factor = || (3.0f64.ln() * (2.0 * rng.next_f64() - 1.0)).exp();
+    if l.exposure.is_some() {
+        let f = factor();
+        ph.exposure = ph.exposure.map(|x| x * f);
+    }
+    if l.ambient.is_some() {
+        ph.ambient *= factor();
+    }
+    ph
 }
 
 /// Exposures spanning the feasible range for exposure "auto": the lowest X that lets the
