@@ -1,0 +1,94 @@
+//! Issue 5 item 4: "20 random starts of the fit agree on the suite". Small suite-like swatch
+//! photos (strand renderer, per-strand jitter, a 5% ambient the fitter does not know, the
+//! regress suite's light), each fitted with 20 seeded random starts besides the deterministic
+//! ones. Agreement means: every start ends at a cost within 1 (delta chi^2, residuals are in
+//! units of their expected error) of the best, and at rho_e, rho_p within 0.01 of the answer
+//! or, where the photo leaves the melanin loose (dark hair, a flat valley), within 2 reported
+//! std. The spread is printed (`--nocapture`).
+use melanin_fitting::fit::{run_fit_with, FitState};
+use melanin_fitting::photo::Photo;
+use melanin_fitting::physics::RenderPhysics;
+use melanin_fitting::solver::FitOptions;
+use melanin_fitting::spec::FitSpec;
+use melanin_fitting::surrogate::SurrogateConfig;
+use melanin_render::fiber::FiberParams;
+use melanin_render::integrator;
+use melanin_render::scene::{Overrides, SceneFile};
+use std::path::Path;
+
+const N: usize = 96;
+const LIGHT: [f64; 3] = [0.3, 0.5, 0.81];
+
+fn photo(e: f64, p: f64, seed: u64) -> Photo {
+    // The regress swatch framing (30 mm ortho view), smaller and at 4 spp.
+    let scene = format!(
+        r#"{{
+  "hair": {{ "swatch": {{ "seed": {seed}, "strands": 1200, "points_per_strand": 33 }} }},
+  "regions": [{{"name": "all", "eumelanin": {e}, "pheomelanin": {p}, "jitter": 0.1}}],
+  "jitter_seed": {seed},
+  "camera": {{ "projection": "orthographic", "position": [-4, 0, 100], "look_at": [-4, 0, 0], "ortho_scale": 30 }},
+  "lights": [ {{ "direction": [{}, {}, {}], "irradiance": [3, 3, 3] }} ],
+  "ambient": [0.15, 0.15, 0.15],
+  "background": [0.0, 0.0, 0.0],
+  "render": {{ "width": {N}, "height": {N}, "spp": 4, "mode": "dual", "seed": {seed} }}
+}}"#,
+        LIGHT[0], LIGHT[1], LIGHT[2]
+    );
+    let sf = SceneFile::parse(&scene, Path::new("starts_scene.json")).expect("scene parses");
+    let (sc, settings, _) = sf.build(&Overrides::default()).expect("scene builds");
+    let out = integrator::render(&sc, &settings, &|_, _| {}).expect("renders");
+    let rgb = out.image.pixels.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+    Photo::from_linear(out.image.width as usize, out.image.height as usize, rgb)
+}
+
+fn fit(photo: &Photo, physics: &RenderPhysics, starts: usize) -> FitState {
+    // The swatch spans world x in [-19, 11] mm (pixels 0..N) and y in [-13, 13] mm.
+    let px = |x: f64| (x + 19.0) / 30.0 * N as f64;
+    let py = |y: f64| (15.0 - y) / 30.0 * N as f64;
+    let (a, b, top, bottom) = (px(-9.0).ceil(), px(1.0).floor(), py(12.0).ceil(), py(-12.0).floor());
+    let spec = format!(
+        r#"{{"photo": "x.exr", "light": {{"direction": [{}, {}, {}]}}, "exposure": {{"value": 3.0}},
+            "regions": [{{"name": "all", "rects": [[{a}, {top}, {}, {}]], "root": [{}, {}], "tip": [{}, {}]}}]}}"#,
+        LIGHT[0],
+        LIGHT[1],
+        LIGHT[2],
+        b - a,
+        bottom - top,
+        0.5 * (a + b),
+        py(13.0),
+        0.5 * (a + b),
+        py(-13.0)
+    );
+    let spec = FitSpec::from_json(&spec, Path::new(""), None).expect("spec");
+    run_fit_with(&spec, photo, physics, SurrogateConfig::default(), FitOptions { random_starts: starts, seed: 42 }, &mut |_| {}).expect("fit")
+}
+
+#[test]
+fn twenty_random_starts_agree() {
+    let physics = RenderPhysics::new(FiberParams::default());
+    for (e, p, seed) in [(0.08, 0.05, 21), (0.07, 0.30, 22), (0.20, 0.10, 23), (0.49, 0.02, 24)] {
+        let ph = photo(e, p, seed);
+        let st = fit(&ph, &physics, 20);
+        let r = &st.regions[0];
+        assert_eq!(st.random_starts.len(), 20);
+        let (mut de, mut dp, mut dc) = (0.0f64, 0.0f64, 0.0f64);
+        for s in &st.random_starts {
+            let (ee, pp) = ((s.rho_e[0][0] - r.rho_e[0]).abs(), (s.rho_p[0][0] - r.rho_p[0]).abs());
+            de = de.max(ee);
+            dp = dp.max(pp);
+            dc = dc.max(s.cost - st.best_cost);
+            assert!(s.cost - st.best_cost <= 1.0, "truth ({e}, {p}): a start ended at cost {} vs best {}", s.cost, st.best_cost);
+            assert!(ee <= 0.01_f64.max(2.0 * r.std_e[0]), "truth ({e}, {p}): rho_e {} vs {} +- {}", s.rho_e[0][0], r.rho_e[0], r.std_e[0]);
+            assert!(pp <= 0.01_f64.max(2.0 * r.std_p[0]), "truth ({e}, {p}): rho_p {} vs {} +- {}", s.rho_p[0][0], r.rho_p[0], r.std_p[0]);
+        }
+        eprintln!(
+            "truth ({e}, {p}): answer rho_e {:.3} +- {:.3}, rho_p {:.3} +- {:.3}; 20 starts: max |d rho_e| {de:.4}, max |d rho_p| {dp:.4}, max cost above best {dc:.4}",
+            r.rho_e[0], r.std_e[0], r.rho_p[0], r.std_p[0]
+        );
+        // The same seed gives the same fit; the default has no random starts.
+        let again = fit(&ph, &physics, 20);
+        assert_eq!(again.regions[0].rho_e, r.rho_e);
+        assert_eq!(again.random_starts.last().map(|s| s.cost), st.random_starts.last().map(|s| s.cost));
+        assert!(fit(&ph, &physics, 0).random_starts.is_empty());
+    }
+}
