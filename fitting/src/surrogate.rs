@@ -251,17 +251,21 @@ fn eval_curve(physics: &dyn PixelPhysics, grid: &SigmaGrid, tr: &[[f64; 3]], wi:
 /// light's depth default there and follows it when DEFAULT_DEPTH is re-measured. OFFSET and
 /// ALONG were measured by shadow rays on the regress swatch (fitting/examples/occlusion.rs):
 /// mean counts 0.47 toward the camera, 0.95 / 1.94 / 3.93 / 10.9 at 30 / 60 / 75 / 85 deg
-/// across the strands and 0.48 / 0.54 / 0.67 / 1.44 along them; P(n) stays geometric.
+/// across the strands and 0.48 / 0.54 / 0.67 / 1.44 along them, P(n) close to geometric in
+/// every direction; least squares: 0.426 + 0.915 across + 0.086 along.
 pub fn ambient_depth(d: DVec3) -> f64 {
     let dz = d.z.max(0.02);
     let g = |x: f64, y: f64, z: f64| AMBIENT_DEPTH_OFFSET + y.abs() / z + AMBIENT_DEPTH_ALONG * x.abs() / z;
     crate::spec::DEFAULT_DEPTH * g(d.x, d.y, dz) / g(0.45, 0.3, 0.84)
 }
-/// Occluding fibres toward the camera in units of the across-strand slope (0.47 / 0.87): see
-/// [`ambient_depth`]. It comes from the renderer's shadow rays starting at the fibre axis.
-pub const AMBIENT_DEPTH_OFFSET: f64 = 0.54;
-/// Growth of the count along the strands relative to across them: see [`ambient_depth`].
-pub const AMBIENT_DEPTH_ALONG: f64 = 0.06;
+/// Occluding fibres toward the camera in units of the across-strand slope (0.426 / 0.915):
+/// see [`ambient_depth`]. It comes from the renderer's shadow rays starting at the fibre axis
+/// (inside neighbouring strands of an interpenetrating swatch): re-measure it with
+/// examples/occlusion.rs when they start at the hit point.
+pub const AMBIENT_DEPTH_OFFSET: f64 = 0.47;
+/// Growth of the count along the strands relative to across them (0.086 / 0.915): see
+/// [`ambient_depth`].
+pub const AMBIENT_DEPTH_ALONG: f64 = 0.09;
 
 /// The ambient table: it does not depend on the light direction, so a search over light
 /// directions builds it once.
