@@ -177,3 +177,112 @@ fn dark_hair_std_is_honest_and_shrinks_as_hair_lightens() {
         assert!(w[1] < w[0], "std of rho_e should shrink as the hair lightens: {stds:?}");
     }
 }
+
+/// The three Blender Cycles renders of ../shared/data/cycles (another renderer and fibre model:
+/// Chiang 2016 path traced through the swatch), in EXR, PNG and JPEG, fitted as a user would:
+/// the hair rectangle and the root / tip rows of CASE.json, the given sun, the 18% grey card,
+/// the sky's ambient ratio (0.03 / 3 = 0.01), 2 knots. Prints the table of docs/fit.md
+/// (`--nocapture`). What it asserts is what the fitter owes independently of the forward
+/// model's known bias against Cycles (docs/fit.md): the card gives the exposure (truth 3)
+/// within 1% in every format, the three formats agree within 0.02 in rho at every knot (or
+/// within the reported std where that is larger), and every value and std is finite. Skipped (with a note) without the shared data.
+#[test]
+fn cycles_renders_fit_in_every_format() {
+    // MELANIN_CYCLES_DIR, else ../shared/data/cycles beside the repository (as tests/cycles_forward.rs).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let candidates: Vec<std::path::PathBuf> =
+        std::env::var_os("MELANIN_CYCLES_DIR").map(Into::into).into_iter().chain([root.join("../shared/data/cycles"), "/work/shared/data/cycles".into()]).collect();
+    let Some(dir) = candidates.into_iter().find(|d| d.join("light_blonde.json").is_file()) else {
+        eprintln!("skipped: the Cycles data folder was not found (set MELANIN_CYCLES_DIR)");
+        return;
+    };
+    let physics = RenderPhysics::new(FiberParams::default());
+    eprintln!("| case | file | rho_e root / tip (truth) | rho_p root / tip (truth) | std rho_e | std rho_p | exposure (truth 3.0) | Delta E00 mean |");
+    eprintln!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for case in ["light_blonde", "medium_brown", "ombre"] {
+        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{case}.json"))).unwrap()).unwrap();
+        let sw = &meta["regions"]["swatch"];
+        let rect = &sw["rects"][0];
+        let r: Vec<f64> = rect["rect_xywh"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let (a, b) = (rect["t_of_row_linear"]["a"].as_f64().unwrap(), rect["t_of_row_linear"]["b"].as_f64().unwrap());
+        // Image y of t = 0 and t = 1 (t = a (row + 0.5) + b, y = row + 0.5).
+        let (y0, y1) = (-b / a, (1.0 - b) / a);
+        let xc = r[0] + 0.5 * r[2];
+        let card = meta["cards"].as_array().unwrap().iter().find(|c| c["name"] == "gray18").unwrap();
+        let cr = &card["rect_xywh"];
+        let sun = &meta["sun"]["direction_to_sun"];
+        let ambient = meta["world"]["uniform_radiance"][0].as_f64().unwrap() / meta["sun"]["strength"].as_f64().unwrap();
+        let truth = |key: &str, t: f64| -> f64 {
+            let k = sw[key].as_array().unwrap();
+            let pts: Vec<(f64, f64)> = k.iter().map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap())).collect();
+            if pts.len() == 1 || t <= pts[0].0 {
+                return pts[0].1;
+            }
+            for w in pts.windows(2) {
+                if t <= w[1].0 {
+                    return w[0].1 + (w[1].1 - w[0].1) * (t - w[0].0) / (w[1].0 - w[0].0);
+                }
+            }
+            pts[pts.len() - 1].1
+        };
+        let mut per_format: Vec<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> = Vec::new();
+        for ext in ["exr", "png", "jpg"] {
+            let spec = format!(
+                r#"{{"photo": "{}", "light": {{"direction": [{}, {}, {}]}},
+                    "exposure": {{"reference": {{"rect": [{}, {}, {}, {}], "albedo": 0.18}}}},
+                    "regions": [{{"name": "swatch", "rects": [[{}, {}, {}, {}]], "root": [{xc}, {y0}], "tip": [{xc}, {y1}]}}],
+                    "knots": 2, "model": {{"ambient": {ambient}}}}}"#,
+                dir.join(format!("{case}.{ext}")).display(),
+                sun[0],
+                sun[1],
+                sun[2],
+                cr[0],
+                cr[1],
+                cr[2],
+                cr[3],
+                r[0],
+                r[1],
+                r[2],
+                r[3]
+            );
+            let spec = FitSpec::from_json(&spec, Path::new(""), None).expect("spec");
+            let photo = Photo::open(&spec.photo).expect("photo");
+            let st = run_fit(&spec, &photo, &physics, SurrogateConfig::default(), &mut |_| {}).expect("fit");
+            let q = melanin_fitting::compare::quality(&st, &photo);
+            let reg = &st.regions[0];
+            let x = st.physical.exposure.iter().sum::<f64>() / 3.0;
+            eprintln!(
+                "| {case} | {} | {:.3} / {:.3} ({:.2} / {:.2}) | {:.3} / {:.3} ({:.2} / {:.2}) | {:.2} / {:.2} | {:.2} / {:.2} | {x:.3} | {:.1} |",
+                ext.to_uppercase(),
+                reg.rho_e[0],
+                reg.rho_e[1],
+                truth("rho_e_knots", 0.0),
+                truth("rho_e_knots", 1.0),
+                reg.rho_p[0],
+                reg.rho_p[1],
+                truth("rho_p_knots", 0.0),
+                truth("rho_p_knots", 1.0),
+                reg.std_e[0],
+                reg.std_e[1],
+                reg.std_p[0],
+                reg.std_p[1],
+                q.delta_e00_mean
+            );
+            assert!((x / 3.0 - 1.0).abs() < 0.01, "{case}.{ext}: exposure {x} from the card, truth 3");
+            for v in reg.rho_e.iter().chain(&reg.rho_p).chain(&reg.std_e).chain(&reg.std_p) {
+                assert!(v.is_finite(), "{case}.{ext}: {reg:?}");
+            }
+            per_format.push((reg.rho_e.clone(), reg.rho_p.clone(), reg.std_e.clone(), reg.std_p.clone()));
+        }
+        // Formats agree within 0.02, or within the 1 std the EXR fit reports where the photo
+        // leaves the melanin loose (medium_brown, dark by DESIGN.md section 6: JPEG's 4:2:0
+        // chroma moves its fit along the eumelanin / pheomelanin trade-off).
+        let (e0, p0, se, sp) = &per_format[0];
+        for f in &per_format[1..] {
+            for k in 0..2 {
+                assert!((f.0[k] - e0[k]).abs() < 0.02f64.max(se[k]), "{case}: rho_e per format {per_format:?}");
+                assert!((f.1[k] - p0[k]).abs() < 0.02f64.max(sp[k]), "{case}: rho_p per format {per_format:?}");
+            }
+        }
+    }
+}
