@@ -225,7 +225,8 @@ fn cycles_renders_fit_in_every_format() {
             }
             pts[pts.len() - 1].1
         };
-        let mut per_format: Vec<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)> = Vec::new();
+        // Per format: rho_e, rho_p, std_e, std_p at the knots.
+        let mut per_format: Vec<[Vec<f64>; 4]> = Vec::new();
         for ext in ["exr", "png", "jpg"] {
             let spec = format!(
                 r#"{{"photo": "{}", "light": {{"direction": [{}, {}, {}]}},
@@ -272,16 +273,16 @@ fn cycles_renders_fit_in_every_format() {
             for v in reg.rho_e.iter().chain(&reg.rho_p).chain(&reg.std_e).chain(&reg.std_p) {
                 assert!(v.is_finite(), "{case}.{ext}: {reg:?}");
             }
-            per_format.push((reg.rho_e.clone(), reg.rho_p.clone(), reg.std_e.clone(), reg.std_p.clone()));
+            per_format.push([reg.rho_e.clone(), reg.rho_p.clone(), reg.std_e.clone(), reg.std_p.clone()]);
         }
         // Formats agree within 0.02, or within the 1 std the EXR fit reports where the photo
         // leaves the melanin loose (medium_brown, dark by DESIGN.md section 6: JPEG's 4:2:0
         // chroma moves its fit along the eumelanin / pheomelanin trade-off).
-        let (e0, p0, se, sp) = &per_format[0];
+        let [e0, p0, se, sp] = &per_format[0];
         for f in &per_format[1..] {
             for k in 0..2 {
-                assert!((f.0[k] - e0[k]).abs() < 0.02f64.max(se[k]), "{case}: rho_e per format {per_format:?}");
-                assert!((f.1[k] - p0[k]).abs() < 0.02f64.max(sp[k]), "{case}: rho_p per format {per_format:?}");
+                assert!((f[0][k] - e0[k]).abs() < 0.02f64.max(se[k]), "{case}: rho_e per format {per_format:?}");
+                assert!((f[1][k] - p0[k]).abs() < 0.02f64.max(sp[k]), "{case}: rho_p per format {per_format:?}");
             }
         }
     }

@@ -338,8 +338,8 @@ impl<'a> Objective<'a> {
         let pred = self.predict(ph);
         let mut r = Vec::with_capacity(self.obs.len() * 3 + self.layout.len);
         for (o, pr) in self.obs.iter().zip(&pred) {
-            for c in 0..3 {
-                r.push(o.weight * ((pr[c] + self.eps).ln() - (o.mean[c] + self.eps).ln()));
+            for (pc, oc) in pr.iter().zip(&o.mean) {
+                r.push(o.weight * ((pc + self.eps).ln() - (oc + self.eps).ln()));
             }
         }
         let l = &self.layout;

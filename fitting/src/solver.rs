@@ -153,11 +153,7 @@ pub fn inversion_start(obj: &Objective, base: &Physical, pheo_boost: f64) -> Phy
         // Per observation of the region: (t, rho_e, rho_p).
         let mut est: Vec<(f64, f64, f64)> = Vec::new();
         for o in obj.obs.iter().filter(|o| o.region == r) {
-            let mut s = [0.0; 3];
-            for c in 0..3 {
-                let target = o.mean[c] / base.exposure[c];
-                s[c] = invert(|x| obj.response(&o.light, o.r_lobe, &dw, base, x), target);
-            }
+            let s = [0, 1, 2].map(|c| invert(|x| obj.response(&o.light, o.r_lobe, &dw, base, x), o.mean[c] / base.exposure[c]));
             let m = melanin_from_sigma_a(s).melanin;
             est.push((o.t, m.eumelanin.clamp(0.0, 1.0), m.pheomelanin.clamp(0.0, 1.0)));
         }
