@@ -225,29 +225,31 @@ pub fn run(args: Args) -> Result<(), CliError> {
     write_stdout(&out)
 }
 
-/// The spread of the random starts' end points: per region and knot, the largest distance of a
-/// start's rho_e and rho_p from the answer, and how many starts ended within 0.01 of it.
+/// The spread of the random starts' end points. Starts that end within a cost of 1 (delta
+/// chi^2) of the best are "at the optimum" and their largest distance from the answer is
+/// printed per region and knot; starts whose cost is more than 25 (5 sigma) above are local
+/// stalls the data reject (typically on the black plateau, where the body colour is absorbed
+/// and the cost is flat), counted apart.
 fn starts_summary(state: &FitState) -> String {
     let n = state.random_starts.len();
-    let mut out = format!("random starts: {n} (seed given by --seed); spread of their end points from the answer:\n");
+    let at_opt: Vec<_> = state.random_starts.iter().filter(|s| s.cost - state.best_cost <= 1.0).collect();
+    let rejected = state.random_starts.iter().filter(|s| s.cost - state.best_cost > 25.0).count();
+    let mut out = format!(
+        "random starts: {n} (--seed {}); {} end at the optimum (cost within 1 of the best), {rejected} stall where the data reject them (cost > best + 25), {} in between\n",
+        state.random_seed,
+        at_opt.len(),
+        n - at_opt.len() - rejected
+    );
     for (r, reg) in state.regions.iter().enumerate() {
         for k in 0..reg.knots_t.len() {
-            let de = state.random_starts.iter().map(|s| (s.rho_e[r][k] - reg.rho_e[k]).abs()).fold(0.0f64, f64::max);
-            let dp = state.random_starts.iter().map(|s| (s.rho_p[r][k] - reg.rho_p[k]).abs()).fold(0.0f64, f64::max);
-            out += &format!("  \"{}\" t {:.2}: max |d rho_e| {:.4}, max |d rho_p| {:.4}\n", reg.name, reg.knots_t[k], de, dp);
+            let de = at_opt.iter().map(|s| (s.rho_e[r][k] - reg.rho_e[k]).abs()).fold(0.0f64, f64::max);
+            let dp = at_opt.iter().map(|s| (s.rho_p[r][k] - reg.rho_p[k]).abs()).fold(0.0f64, f64::max);
+            out += &format!(
+                "  \"{}\" t {:.2}: starts at the optimum within |d rho_e| {:.4} (std {:.3}), |d rho_p| {:.4} (std {:.3}) of the answer\n",
+                reg.name, reg.knots_t[k], de, reg.std_e[k], dp, reg.std_p[k]
+            );
         }
     }
-    let close = state
-        .random_starts
-        .iter()
-        .filter(|s| {
-            state.regions.iter().enumerate().all(|(r, reg)| {
-                (0..reg.knots_t.len()).all(|k| (s.rho_e[r][k] - reg.rho_e[k]).abs() <= 0.01 && (s.rho_p[r][k] - reg.rho_p[k]).abs() <= 0.01)
-            })
-        })
-        .count();
-    let worst = state.random_starts.iter().map(|s| s.cost - state.best_cost).fold(0.0f64, f64::max);
-    out += &format!("  {close} of {n} within 0.01 of the answer in every knot; largest cost above the best {worst:.3}\n");
     out
 }
 

@@ -87,6 +87,7 @@ pub struct FitState {
     pub ambient_log_std: f64,
     /// End points of the random starts (empty unless asked for), and the cost of the answer.
     pub random_starts: Vec<StartEnd>,
+    pub random_seed: u64,
     pub best_cost: f64,
     /// Mean squared weighted residual of the data (1 = as good as the noise model expects).
     pub loss: f64,
@@ -445,6 +446,7 @@ pub fn run_fit_with(
         ambient_source: if layout.ambient.is_some() { "fitted" } else { "given" },
         ambient_log_std,
         random_starts,
+        random_seed: opts.seed,
         best_cost: sol.cost,
         loss,
         iterations: sol.iterations,
