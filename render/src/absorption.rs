@@ -210,9 +210,21 @@ pub fn sigma_a_rho(rho_e: f64, rho_p: f64) -> [f64; 3] {
 }
 
 /// Root mean square over the three channels of `a - b` (units of sigma_a: per unit radius).
+/// Above ~1e154 the squares overflow: the sum is then taken of the differences scaled by the
+/// largest one, so any finite a, b >= 0 give a finite result. (Below ~1e-154 they underflow and
+/// the result may be 0: negligible next to any physical sigma_a.)
 fn rms_difference(a: [f64; 3], b: [f64; 3]) -> f64 {
-    let sum: f64 = (0..3).map(|i| (a[i] - b[i]) * (a[i] - b[i])).sum();
-    (sum / 3.0).sqrt()
+    let d = [0, 1, 2].map(|i| a[i] - b[i]);
+    let sum = dot(d, d);
+    if sum.is_finite() {
+        return (sum / 3.0).sqrt();
+    }
+    let k = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if k == 0.0 || !k.is_finite() {
+        return if d.iter().any(|v| v.is_nan()) { f64::NAN } else { k };
+    }
+    let u = d.map(|v| v / k);
+    k * (dot(u, u) / 3.0).sqrt()
 }
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -227,6 +239,27 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// x = 0, y = 0; on an edge the one-dimensional minimum is clamped at 0, which is exact because
 /// the objective along the edge is a parabola. Comparing the two edge minima gives the optimum.
 fn nnls2(a: [f64; 3], b: [f64; 3], s: [f64; 3]) -> [f64; 2] {
+    // The problem is homogeneous: nnls2(s) = k nnls2(s / k). Beyond ~1e+-150 the squares
+    // below overflow or underflow (the edge comparison then ties at 0), so such targets are
+    // solved at unit scale and scaled back.
+    let k = s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(k.is_finite() && k > 0.0 && !(NNLS_UNSCALED..=1.0 / NNLS_UNSCALED).contains(&k)) {
+        return nnls2_unscaled(a, b, s);
+    }
+    let c = nnls2_unscaled(a, b, s.map(|v| v / k));
+    // k c can be beyond f64 (s near f64::MAX): cap the model sigma_a at f64::MAX / 2 (keeping
+    // the pigment ratio), so the concentrations and the sigma_a they make stay finite.
+    let peak = mix(c[0], a, c[1], b).into_iter().fold(0.0f64, f64::max);
+    let limit = 0.5 * f64::MAX / k;
+    let f = if peak > limit { limit / peak } else { 1.0 };
+    [c[0] * f * k, c[1] * f * k]
+}
+
+/// [`nnls2`] solves targets with a largest |s| in [1e-150, 1e150] as given (their squares stay
+/// well inside f64's range) and rescales the others.
+const NNLS_UNSCALED: f64 = 1e-150;
+
+fn nnls2_unscaled(a: [f64; 3], b: [f64; 3], s: [f64; 3]) -> [f64; 2] {
     let (aa, ab, bb) = (dot(a, a), dot(a, b), dot(b, b));
     let (as_, bs) = (dot(a, s), dot(b, s));
     let det = aa * bb - ab * ab;
@@ -275,7 +308,9 @@ pub struct MelaninFit {
 /// non-negative least squares on c with the matrix [sigma_e sigma_p] (no iteration, no start
 /// point), then rho = sqrt(c / 33). Channels are weighted equally in sigma_a, so blue, the
 /// largest, counts most. `s` should pass [`validate_sigma_a`]; a negative channel is fitted as
-/// given (it can only raise the residual) and a NaN propagates to the result.
+/// given (it can only raise the residual) and a NaN propagates to the result. Every finite
+/// `s` >= 0 gives finite amounts, model and residual: where the exact fit's sigma_a would exceed
+/// f64 (`s` near f64::MAX) the concentrations are scaled down to a model sigma_a of f64::MAX / 2.
 pub fn melanin_from_sigma_a(s: [f64; 3]) -> MelaninFit {
     let [c_e, c_p] = nnls2(EUMELANIN_SIGMA, PHEOMELANIN_SIGMA, s);
     let exact = from_pbrt(Pbrt {

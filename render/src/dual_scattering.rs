@@ -889,54 +889,10 @@ fn unpack(v: &[f64; NQ]) -> Averages {
     }
 }
 
-/// Monotone slopes (Fritsch and Carlson 1980) of samples `y` on a uniform grid of step `h`:
-/// central differences (second-order; one-sided second-order at the ends), zero at local
-/// extrema, and, in any interval where they would let the cubic Hermite interpolant leave the
-/// range of its end values, scaled down to the limit alpha^2 + beta^2 <= 9. The interpolant is
-/// then monotone wherever the data are and never overshoots them.
+/// Monotone slopes (Fritsch and Carlson 1980) of samples `y` on a uniform grid of step `h`,
+/// with second-order one-sided end slopes: see [`crate::monotone`].
 fn monotone_slopes(y: &[f64], h: f64) -> Vec<f64> {
-    let n = y.len();
-    let d: Vec<f64> = (0..n - 1).map(|i| (y[i + 1] - y[i]) / h).collect();
-    let mut m = vec![0.0; n];
-    m[0] = if n > 2 {
-        0.5 * (3.0 * d[0] - d[1])
-    } else {
-        d[0]
-    };
-    m[n - 1] = if n > 2 {
-        0.5 * (3.0 * d[n - 2] - d[n - 3])
-    } else {
-        d[n - 2]
-    };
-    for i in 1..n - 1 {
-        m[i] = if d[i - 1] * d[i] <= 0.0 {
-            0.0
-        } else {
-            0.5 * (d[i - 1] + d[i])
-        };
-    }
-    if m[0] * d[0] <= 0.0 {
-        m[0] = 0.0;
-    }
-    if m[n - 1] * d[n - 2] <= 0.0 {
-        m[n - 1] = 0.0;
-    }
-    for i in 0..n - 1 {
-        if d[i] == 0.0 {
-            m[i] = 0.0;
-            m[i + 1] = 0.0;
-            continue;
-        }
-        let a = m[i] / d[i];
-        let b = m[i + 1] / d[i];
-        let r = a * a + b * b;
-        if r > 9.0 {
-            let tau = 3.0 / r.sqrt();
-            m[i] = tau * a * d[i];
-            m[i + 1] = tau * b * d[i];
-        }
-    }
-    m
+    crate::monotone::slopes_uniform(y, h, crate::monotone::EndSlope::ThreePoint)
 }
 
 /// The four parts of the dual-scattering radiance for one channel (module doc, "Shading"),

@@ -14,6 +14,7 @@ pub mod absorption;
 pub mod dual_scattering;
 pub mod fiber;
 pub mod marschner;
+pub mod monotone;
 pub mod bvh;
 pub mod sampling;
 pub mod camera;

@@ -139,52 +139,10 @@ fn eval_knots(k: &[(f64, f64)], t: f64, tangents: Option<&[f64]>) -> f64 {
     }
 }
 
-/// Fritsch-Carlson tangents: secant averages, zeroed at local extrema and flat intervals, then
-/// limited so (alpha, beta) = (m_i, m_i+1)/secant lies in the circle of radius 3, which is
-/// sufficient for monotonicity on each interval.
+/// Fritsch-Carlson tangents of the knots (secant end slopes): see [`crate::monotone`].
 fn monotone_tangents(k: &[(f64, f64)]) -> Vec<f64> {
-    let n = k.len();
-    if n < 2 {
-        return vec![0.0; n];
-    }
-    let d: Vec<f64> = k
-        .windows(2)
-        .map(|w| (w[1].1 - w[0].1) / (w[1].0 - w[0].0))
-        .collect();
-    let mut m = vec![0.0; n];
-    m[0] = d[0];
-    m[n - 1] = d[n - 2];
-    for i in 1..n - 1 {
-        m[i] = if d[i - 1] * d[i] <= 0.0 {
-            0.0
-        } else {
-            0.5 * (d[i - 1] + d[i])
-        };
-    }
-    for i in 0..n - 1 {
-        if d[i] == 0.0 {
-            m[i] = 0.0;
-            m[i + 1] = 0.0;
-            continue;
-        }
-        let a = m[i] / d[i];
-        let b = m[i + 1] / d[i];
-        // A tangent of the wrong sign (only possible at the ends) breaks monotonicity.
-        if a < 0.0 {
-            m[i] = 0.0;
-        }
-        if b < 0.0 {
-            m[i + 1] = 0.0;
-        }
-        let (a, b) = (a.max(0.0), b.max(0.0));
-        let r2 = a * a + b * b;
-        if r2 > 9.0 {
-            let tau = 3.0 / r2.sqrt();
-            m[i] = tau * a * d[i];
-            m[i + 1] = tau * b * d[i];
-        }
-    }
-    m
+    let (x, y): (Vec<f64>, Vec<f64>) = k.iter().copied().unzip();
+    crate::monotone::slopes(&x, &y, crate::monotone::EndSlope::Secant)
 }
 
 #[derive(Serialize, Deserialize)]

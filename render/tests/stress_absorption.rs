@@ -247,10 +247,6 @@ fn inverse_at_extreme_magnitudes_small() {
 /// `validate_sigma_a` accepts it, so the inverse should still answer finitely (the problem is
 /// homogeneous: scaling s by k scales c and the residual by k).
 #[test]
-#[ignore = "BUG: absorption.rs melanin_from_sigma_a([1e160; 3]) returns residual = inf (so does \
-            blender_from_sigma_a), and melanin_from_sigma_a([f64::MAX; 3]) eumelanin = inf and \
-            sigma_a_model = [inf; 3], for inputs validate_sigma_a accepts: dot() and \
-            rms_difference square unscaled values"]
 fn inverse_at_extreme_magnitudes_large() {
     for s in [
         [1e160; 3],

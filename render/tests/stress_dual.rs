@@ -20,8 +20,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use stress_common::{config, deg, valid_params};
 
 /// A small table resolution, sometimes below the minimum (build sanitizes it), with at least
-/// `min_sigma` columns in sigma_a. Fewer than ~16 columns trip the bug pinned by
-/// `coarse_sigma_columns_give_nan_shading`.
+/// `min_sigma` columns in sigma_a. Fewer than ~16 columns used to trip the NaN of
+/// `coarse_sigma_columns_give_nan_shading` (fixed: render/src/monotone.rs).
 fn small_resolution(min_sigma: usize) -> impl Strategy<Value = TableResolution> {
     (
         prop_oneof![Just(0usize), 3usize..25],
@@ -276,12 +276,9 @@ proptest! {
 /// 4.2e-318 (subnormal) at the next column, and `monotone_slopes` (Fritsch-Carlson) divides a
 /// normal tangent by that subnormal secant: a = m/d overflows to inf, tau = 3/sqrt(inf) = 0, and
 /// the limited tangent tau * a * d is 0 * inf = NaN. The NaN reaches `shade` through the scattered
-/// forward term. Fix: limit with the overflow-free m_i = 3 |d_i| m_i / hypot(m_i, m_i+1).
+/// forward term. Fixed: the shared render/src/monotone.rs limits with the overflow-free
+/// m_i = 3 |d_i| m_i / hypot(m_i, m_i+1).
 #[test]
-#[ignore = "BUG: dual_scattering.rs monotone_slopes gives NaN slopes when a secant is subnormal: \
-            DualScattering::with_resolution(eta 1.01, beta_r 0.5 deg; TableResolution { n_theta 3, \
-            n_sigma 3, sigma_max 3814, n_theta_d 10, n_phi 4, n_window 2, n_theta_r 16 }) shades NaN \
-            at theta_i -1.2, theta_r 1.4, phi 3, sigma_a 0.63, n 2"]
 fn coarse_sigma_columns_give_nan_shading() {
     let p = FiberParams {
         eta: 1.01,
@@ -312,11 +309,9 @@ fn coarse_sigma_columns_give_nan_shading() {
 proptest! {
     #![proptest_config(config(48))]
 
-    /// The full property over coarse tables (3 .. 16 sigma_a columns), which finds the NaN of
+    /// The full property over coarse tables (3 .. 16 sigma_a columns), which found the NaN of
     /// `coarse_sigma_columns_give_nan_shading` within a few dozen cases.
     #[test]
-    #[ignore = "BUG: dual_scattering.rs monotone_slopes NaN on subnormal secants (see \
-                coarse_sigma_columns_give_nan_shading)"]
     fn coarse_tables_keep_every_promise(
         p in valid_params(), res in small_resolution(3),
         queries in proptest::collection::vec(query(), 64),

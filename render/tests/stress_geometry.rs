@@ -151,8 +151,6 @@ proptest! {
 /// prints the shortest round-trip representation, but without its `float_roundtrip` feature it
 /// parses with a fast algorithm that can be 1 ulp off).
 #[test]
-#[ignore = "BUG: Cargo.toml (workspace) serde_json lacks features = [\"float_roundtrip\"]: \
-            knot t = 0.11650132802645245 comes back from JSON as 0.11650132802645244"]
 fn curve_json_round_trip_is_exact() {
     let c = Curve::Linear(vec![(0.11650132802645245, 0.0)]);
     let back: Curve = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
@@ -173,10 +171,9 @@ fn curve_json_round_trip_is_exact() {
 /// A monotone cubic through knots that `validate` accepts, with two values 5e-324 apart:
 /// `monotone_tangents` divides a tangent by the subnormal secant (a = m/d overflows to inf), the
 /// Fritsch-Carlson limiter then computes 0 * inf = NaN, and the curve evaluates to NaN on both
-/// neighbouring intervals, so the strand's rho and sigma_a are NaN.
+/// neighbouring intervals, so the strand's rho and sigma_a are NaN. Fixed by the shared
+/// render/src/monotone.rs.
 #[test]
-#[ignore = "BUG: strand_melanin.rs monotone_tangents: Curve::MonotoneCubic([(0, 0), (0.5, 5e-324), \
-            (0.6, 1)]) validates but eval(0.25) and eval(0.55) are NaN (limiter 0 * inf)"]
 fn monotone_cubic_with_subnormal_steps_is_finite() {
     let c = Curve::MonotoneCubic(vec![(0.0, 0.0), (0.5, 5e-324), (0.6, 1.0)]);
     c.validate("c").unwrap();
