@@ -46,16 +46,7 @@ pub fn hair_file(data: &[u8]) {
                 f.model.point_count(),
                 h.point_count
             );
-            // Known limitation, reported and pinned by the ignored test
-            // `stress_parsers::encode_hair_of_subnormal_radius_reads_back`: a radius below half
-            // of f32's smallest subnormal is written as thickness 0, which the reader rejects.
-            let f32_radius_ok = f
-                .model
-                .strands
-                .iter()
-                .all(|s| (2.0 * s.radius) as f32 > 0.0);
             match encode_hair(&f.model, &h.info) {
-                Ok(_) if !f32_radius_ok => {}
                 Ok(bytes) => {
                     let g = parse_hair(&bytes, path)
                         .unwrap_or_else(|e| panic!("re-reading our own encoding failed: {e}"));

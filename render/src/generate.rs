@@ -90,6 +90,38 @@ fn check_nonneg(key: &str, v: f64) -> Result<(), GeometryError> {
     Ok(())
 }
 
+/// Largest model a generator builds, in points (strands x points_per_strand): 10^8 points are
+/// 2.4 GB of f64 coordinates before any acceleration structure. Larger specs are refused up
+/// front rather than aborting the process when the allocation fails.
+pub const MAX_GENERATED_POINTS: u64 = 100_000_000;
+
+/// Err naming both keys when `strands` x `points` exceeds [`MAX_GENERATED_POINTS`].
+fn check_total_points(prefix: &str, strands: usize, points: usize) -> Result<(), GeometryError> {
+    let total = (strands as u64).saturating_mul(points as u64);
+    if total > MAX_GENERATED_POINTS {
+        return Err(GeometryError::Invalid(format!(
+            "{prefix}.strands x {prefix}.points_per_strand = {strands} x {points} = {total} points \
+             exceeds the limit of {MAX_GENERATED_POINTS} points (2.4 GB); use fewer strands or \
+             points per strand"
+        )));
+    }
+    Ok(())
+}
+
+/// The generators' last check: Err (naming `what`) unless the built model is renderable. A
+/// spec can pass `validate` yet overflow or collapse in f64 (a wavelength of 1e-308 makes the
+/// phase infinite, a span of 1e-300 makes every point equal, a root line of +-1e308 has an
+/// infinite width), which this turns into an error instead of NaN points or zero-length strands.
+fn renderable(model: HairModel, what: &str) -> Result<HairModel, GeometryError> {
+    match model.validate() {
+        Ok(()) => Ok(model),
+        Err(e) => Err(GeometryError::Invalid(format!(
+            "{what}: the spec's values are too extreme for f64 and build an unrenderable model \
+             ({e}); use lengths, wavelengths and radii of ordinary magnitudes"
+        ))),
+    }
+}
+
 fn check_count(key: &str, v: usize, min: usize, max: usize) -> Result<(), GeometryError> {
     if !(min..=max).contains(&v) {
         return Err(GeometryError::Invalid(format!(
@@ -156,7 +188,8 @@ impl Default for SwatchSpec {
 }
 
 impl SwatchSpec {
-    /// Err naming the first key out of its domain.
+    /// Err naming the first key out of its domain (strands x points_per_strand at most
+    /// [`MAX_GENERATED_POINTS`]).
     pub fn validate(&self) -> Result<(), GeometryError> {
         check_count("swatch.strands", self.strands, 1, 10_000_000)?;
         check_count(
@@ -165,6 +198,7 @@ impl SwatchSpec {
             2,
             65_536,
         )?;
+        check_total_points("swatch", self.strands, self.points_per_strand)?;
         check_range("swatch.root_x", self.root_x, f64::MIN)?;
         if !self.root_y.is_finite() {
             return Err(GeometryError::Invalid(format!(
@@ -211,7 +245,9 @@ impl SwatchSpec {
 
 /// Builds the swatch of `spec`. Root x positions are stratified (strand i in the i-th of
 /// `strands` equal cells of the root line, jittered inside it) so the density is even. Root
-/// UVs by [`HairModel::assign_planar_uv`]: u along the root line, v through the depth.
+/// UVs by [`HairModel::assign_planar_uv`]: u along the root line, v through the depth. Err if
+/// the spec fails [`SwatchSpec::validate`] or its magnitudes overflow f64 (the model is checked
+/// with [`HairModel::validate`]).
 pub fn swatch(spec: &SwatchSpec) -> Result<HairModel, GeometryError> {
     spec.validate()?;
     let n = spec.strands;
@@ -245,7 +281,7 @@ pub fn swatch(spec: &SwatchSpec) -> Result<HairModel, GeometryError> {
         model.strands.push(Strand::new(points, spec.radius));
     }
     model.assign_planar_uv();
-    Ok(model)
+    renderable(model, "swatch")
 }
 
 /// A parting: a vertical plane x = `x` (relative to the head centre) running front to back
@@ -330,10 +366,12 @@ impl Default for HeadSpec {
 }
 
 impl HeadSpec {
-    /// Err naming the first key out of its domain.
+    /// Err naming the first key out of its domain (strands x points_per_strand at most
+    /// [`MAX_GENERATED_POINTS`]).
     pub fn validate(&self) -> Result<(), GeometryError> {
         check_count("head.strands", self.strands, 1, 10_000_000)?;
         check_count("head.points_per_strand", self.points_per_strand, 2, 65_536)?;
+        check_total_points("head", self.strands, self.points_per_strand)?;
         if !self.centre.iter().all(|c| c.is_finite()) {
             return Err(GeometryError::Invalid(format!(
                 "head.centre must be finite, got {:?}",
@@ -392,7 +430,8 @@ fn any_perpendicular(d: DVec3) -> DVec3 {
     (a - d * a.dot(d)).normalize()
 }
 
-/// Builds the head of `spec` (see [`HeadSpec`]).
+/// Builds the head of `spec` (see [`HeadSpec`]). Err if the spec fails [`HeadSpec::validate`]
+/// or its magnitudes overflow f64 (the model is checked with [`HairModel::validate`]).
 pub fn head(spec: &HeadSpec) -> Result<HairModel, GeometryError> {
     spec.validate()?;
     let c = DVec3::from(spec.centre);
@@ -499,5 +538,5 @@ pub fn head(spec: &HeadSpec) -> Result<HairModel, GeometryError> {
         ];
         model.strands.push(s);
     }
-    Ok(model)
+    renderable(model, "head")
 }

@@ -231,7 +231,8 @@ pub fn parse_hair(bytes: &[u8], path: &Path) -> Result<HairFile, GeometryError> 
 /// Writes `model` as a .hair file, atomically (`PATH.tmp` then rename). Flags are segments +
 /// points, plus a thickness array when the strands' radii differ (else default_thickness =
 /// 2 x the common radius). Points are stored as f32. Root UVs are not stored (the format has
-/// no field for them). Err for an empty or invalid model or a strand of over 65 536 points.
+/// no field for them). Err for an empty or invalid model, a strand of over 65 536 points, or one
+/// that f32 cannot hold (a coordinate or diameter beyond f32::MAX, all points equal in f32).
 pub fn write_hair(path: impl AsRef<Path>, model: &HairModel) -> Result<(), GeometryError> {
     let path = path.as_ref();
     let bytes = encode_hair(model, "melanin")?;
@@ -257,6 +258,26 @@ pub fn encode_hair(model: &HairModel, info: &str) -> Result<Vec<u8>, GeometryErr
                 "strand {i} has a non-finite point or a radius that is not > 0"
             )));
         }
+        // What is written is f32: it must stay finite, and the strand must keep a length
+        // (else the reader drops it, and our own file would not read back).
+        let written: Vec<DVec3> = s.points.iter().map(|p| p.as_vec3().as_dvec3()).collect();
+        if let Some(k) = written.iter().position(|p| !p.is_finite()) {
+            return Err(GeometryError::Invalid(format!(
+                "strand {i} point {k} {:?} is beyond the f32 range of the HAIR format",
+                s.points[k]
+            )));
+        }
+        if !(written.windows(2).any(|w| w[0] != w[1])) {
+            return Err(GeometryError::Invalid(format!(
+                "strand {i} has zero length (all its points are equal in f32)"
+            )));
+        }
+        if !((2.0 * s.radius) as f32).is_finite() {
+            return Err(GeometryError::Invalid(format!(
+                "strand {i} radius {} is beyond the f32 range of the HAIR format",
+                s.radius
+            )));
+        }
     }
     let n = model.strands.len();
     let np: usize = model.point_count();
@@ -278,7 +299,7 @@ pub fn encode_hair(model: &HairModel, info: &str) -> Result<Vec<u8>, GeometryErr
     out.extend_from_slice(&flags.to_le_bytes());
     let default_segments = (model.strands[0].points.len() - 1) as u32;
     out.extend_from_slice(&default_segments.to_le_bytes());
-    out.extend_from_slice(&((2.0 * r0) as f32).to_le_bytes());
+    out.extend_from_slice(&f32_diameter(r0).to_le_bytes());
     out.extend_from_slice(&0f32.to_le_bytes());
     for _ in 0..3 {
         out.extend_from_slice(&0f32.to_le_bytes());
@@ -301,13 +322,20 @@ pub fn encode_hair(model: &HairModel, info: &str) -> Result<Vec<u8>, GeometryErr
     }
     if !uniform {
         for s in &model.strands {
-            let d = (2.0 * s.radius) as f32;
+            let d = f32_diameter(s.radius);
             for _ in &s.points {
                 out.extend_from_slice(&d.to_le_bytes());
             }
         }
     }
     Ok(out)
+}
+
+/// The f32 thickness (a diameter) written for a radius > 0: 2 r rounded to f32, but at least
+/// f32's smallest subnormal, so a radius below 7e-46 is not written as 0 (which no reader
+/// accepts) but as the smallest diameter the format holds.
+fn f32_diameter(radius: f64) -> f32 {
+    ((2.0 * radius) as f32).max(f32::from_bits(1))
 }
 
 /// Writes `bytes` to `PATH.tmp` beside `path`, syncs, then renames over `path`, so a reader

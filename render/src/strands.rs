@@ -327,7 +327,8 @@ impl HairModel {
     }
 
     /// Strict check: Err naming the first bad strand if any strand has a non-finite point, a
-    /// bad radius, fewer than two points, a zero-length segment or a root UV outside [0, 1];
+    /// bad radius, fewer than two points, a segment of zero (or underflowing) length, a segment
+    /// or total length that overflows, or a root UV outside [0, 1];
     /// Err if the model is empty.
     pub fn validate(&self) -> Result<(), GeometryError> {
         if self.strands.is_empty() {
@@ -352,9 +353,24 @@ impl HairModel {
                     s.radius
                 )));
             }
-            if let Some(k) = s.points.windows(2).position(|w| w[0] == w[1]) {
+            // A segment must have a direction: a length that is 0 (equal points, or closer
+            // than ~1e-154 so the length underflows) or overflows to inf has none.
+            for (k, w) in s.points.windows(2).enumerate() {
+                let len = w[0].distance(w[1]);
+                if len == 0.0 {
+                    return Err(GeometryError::Invalid(format!(
+                        "strand {i} has a zero-length segment at point {k}"
+                    )));
+                }
+                if !len.is_finite() {
+                    return Err(GeometryError::Invalid(format!(
+                        "strand {i} segment {k} length is not finite (coordinates too large)"
+                    )));
+                }
+            }
+            if !s.length().is_finite() {
                 return Err(GeometryError::Invalid(format!(
-                    "strand {i} has a zero-length segment at point {k}"
+                    "strand {i} length is not finite (coordinates too large)"
                 )));
             }
             if !s.root_uv.iter().all(|c| (0.0..=1.0).contains(c)) {

@@ -61,13 +61,14 @@ const V4_HEADER_LEN: usize = 160;
 /// more is tolerated, but a count beyond this is taken as garbage).
 const MAX_VERTICES_PER_STRAND: u32 = 4096;
 
-/// The default fibre radius as a fraction of the model's bounding-box diagonal.
+/// The default fibre radius as a fraction of the diagonal of the bounding box of the points.
 pub const DEFAULT_RADIUS_FRACTION: f64 = 1.3e-4;
 
 /// Options for reading .tfx files.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TfxOptions {
-    /// Fibre radius in file units; None = `DEFAULT_RADIUS_FRACTION` x bounding-box diagonal.
+    /// Fibre radius in file units; None = `DEFAULT_RADIUS_FRACTION` x the diagonal of the
+    /// points' bounding box.
     pub radius: Option<f64>,
 }
 
@@ -185,12 +186,8 @@ pub fn parse_tfx(bytes: &[u8], path: &Path, opts: &TfxOptions) -> Result<TfxFile
         }
         model.strands.push(s);
     }
-    let report = model.sanitize();
-    if model.strands.is_empty() {
-        return Err(err(format!(
-            "no usable strand: all {n} are degenerate or non-finite ({report:?})"
-        )));
-    }
+    // Checked before `sanitize`, which resets a non-finite UV to (0, 0): a NaN UV is as
+    // invalid as 2.0. Strand indices are the file's.
     if has_uv {
         if let Some((i, s)) = model
             .strands
@@ -203,7 +200,14 @@ pub fn parse_tfx(bytes: &[u8], path: &Path, opts: &TfxOptions) -> Result<TfxFile
                 s.root_uv
             )));
         }
-    } else {
+    }
+    let report = model.sanitize();
+    if model.strands.is_empty() {
+        return Err(err(format!(
+            "no usable strand: all {n} are degenerate or non-finite ({report:?})"
+        )));
+    }
+    if !has_uv {
         model.assign_spherical_uv();
     }
     apply_radius(&mut model, opts.radius).map_err(|e| err(e.to_string()))?;
@@ -221,7 +225,13 @@ fn apply_radius(model: &mut HairModel, radius: Option<f64>) -> Result<(), Geomet
     let r = match radius {
         Some(r) => r,
         None => {
-            let (lo, hi) = model.bounds();
+            // The box of the points alone: `HairModel::bounds` would add the strands' current
+            // radius (a placeholder while reading).
+            let pts = model.strands.iter().flat_map(|s| s.points.iter().copied());
+            let (lo, hi) = pts.fold(
+                (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                |(lo, hi), p| (lo.min(p), hi.max(p)),
+            );
             DEFAULT_RADIUS_FRACTION * lo.distance(hi)
         }
     };

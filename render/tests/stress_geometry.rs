@@ -379,11 +379,9 @@ fn extreme_strands_are_dropped_or_rejected_never_panic() {
 }
 
 /// `HairModel::validate` (the strict check) and `sanitize` should agree on what is renderable.
-/// A strand whose length overflows to inf (points at +-1e308) passes `validate` but `sanitize`
-/// drops it as degenerate, and its `t_at_points` is all zeros (t is undefined).
+/// A strand whose length overflows to inf (points at +-1e308) passed `validate` but `sanitize`
+/// drops it as degenerate, and its `t_at_points` is all zeros (t is undefined). Fixed.
 #[test]
-#[ignore = "BUG (minor): strands.rs HairModel::validate accepts a strand from (-1e308,)*3 to \
-            (1e308,)*3 whose length is inf (t_at_points all 0), which sanitize drops"]
 fn validate_agrees_with_sanitize_on_overflowing_length() {
     let s = Strand::new(vec![DVec3::splat(-1e308), DVec3::splat(1e308)], 0.05);
     assert_eq!(s.length(), f64::INFINITY);
@@ -396,13 +394,10 @@ fn validate_agrees_with_sanitize_on_overflowing_length() {
     );
 }
 
-/// `encode_hair` promises an Err for an invalid model, but writes a zero-length strand (which
-/// `HairModel::validate` rejects and `read_hair` then drops: the round trip fails with "no usable
-/// strand") and coordinates beyond f32::MAX (written as inf, which the reader drops).
+/// `encode_hair` promises an Err for an invalid model, but wrote a zero-length strand (which
+/// `HairModel::validate` rejects and `read_hair` then drops: the round trip failed with "no usable
+/// strand") and coordinates beyond f32::MAX (written as inf, which the reader drops). Fixed.
 #[test]
-#[ignore = "BUG: hair_file.rs encode_hair accepts a strand of 5 identical points (validate rejects \
-            it; re-reading gives Err \"no usable strand\") and writes f64 coordinates beyond \
-            f32::MAX as inf instead of an Err"]
 fn encode_hair_rejects_what_it_cannot_write() {
     for (what, pts) in [
         ("zero length", vec![DVec3::ONE; 5]),
@@ -600,10 +595,9 @@ fn one_strand_of_two_points() {
 
 /// Huge counts must be rejected (or built): validate accepts 10^7 strands x 65 536 points, a
 /// model of 6.6e11 points (15.7 TB of DVec3), so `swatch` and `head` would abort the process on
-/// allocation failure instead of returning an Err. Only `validate` is called here.
+/// allocation failure instead of returning an Err. Only `validate` is called here. Fixed:
+/// generate::MAX_GENERATED_POINTS (10^8).
 #[test]
-#[ignore = "BUG: generate.rs SwatchSpec/HeadSpec::validate accept strands x points_per_strand up to \
-            6.6e11 points (15.7 TB); swatch()/head() then abort on allocation instead of an Err"]
 fn huge_generator_counts_are_rejected_up_front() {
     let budget_points: u64 = 1 << 30; // 24 GiB of DVec3: already more than this machine has.
     for (n, np) in [
@@ -637,11 +631,9 @@ fn huge_generator_counts_are_rejected_up_front() {
 }
 
 /// Specs at the edge of what `validate` accepts: a wavelength of f64::MIN_POSITIVE, a span of
-/// 1e-300 or 1e300, a root line of +-1e308. Each must give an Err or a renderable model.
+/// 1e-300 or 1e300, a root line of +-1e308. Each must give an Err or a renderable model. Fixed:
+/// the generators validate what they build.
 #[test]
-#[ignore = "BUG: generate.rs swatch() returns Ok with NaN/inf points or zero-length strands for \
-            specs SwatchSpec::validate accepts (wave_wavelength [MIN_POSITIVE; 2]: NaN; span 1e-300: \
-            all points equal; root_x [-1e308, 1e308]: inf); head() likewise for radii 1e-320"]
 fn swatch_at_the_edges_of_validate() {
     let d = SwatchSpec {
         strands: 3,
@@ -862,11 +854,8 @@ fn tfx_v3(n: u32, nv: u32, f: impl Fn(u32, u32) -> [f32; 3], uvs: Option<&[[f32;
 /// diagonal. The bounds used include the placeholder radius 1.0 the strands carry while being
 /// read (HairModel::bounds grows the box by each strand's radius), so the radius comes out
 /// 7.7x too large on a 0.3-unit model (a hairstyle in metres) and ~2 % too large on the
-/// ponytail.
+/// ponytail. Fixed: the box of the points alone.
 #[test]
-#[ignore = "BUG: tfx.rs apply_radius computes the default radius from model.bounds() while every \
-            strand still has the placeholder radius 1.0, so the box is 2 units too wide: a model \
-            in a 0.3-unit cube gets radius 5.2e-4 instead of 1.3e-4 x 0.52 = 6.75e-5"]
 fn tfx_default_radius_follows_the_points_bounds() {
     let b = tfx_v3(
         2,
@@ -886,11 +875,10 @@ fn tfx_default_radius_follows_the_points_bounds() {
 }
 
 /// A per-strand UV of NaN in a .tfx file is as invalid as one of 2.0 (which parse_tfx rejects
-/// with "outside [0, 1]"), but `sanitize` resets non-finite UVs to (0, 0) before that check, so
-/// the strand silently takes the region of the texture's top-left texel.
+/// with "outside [0, 1]"), but `sanitize` reset non-finite UVs to (0, 0) before that check, so
+/// the strand silently took the region of the texture's top-left texel. Fixed: UVs are checked
+/// before `sanitize`.
 #[test]
-#[ignore = "BUG: tfx.rs parse_tfx accepts a NaN per-strand UV and returns root_uv (0, 0) with no \
-            error or report entry (HairModel::sanitize resets it before the [0, 1] check)"]
 fn tfx_nan_strand_uv_is_an_error() {
     let pts = |i: u32, j: u32| [i as f32, -(j as f32), 0.0];
     let out = tfx_v3(2, 4, pts, Some(&[[2.0, 0.5], [0.25, 0.5]]));

@@ -489,11 +489,10 @@ fn huge_header_counts_in_a_small_file_are_rejected_before_allocating() {
 }
 
 /// A .hair file whose thickness array is subnormal (1.4e-45, 0, 0: mean radius 2.3e-46) is
-/// accepted by the reader, but `encode_hair` writes that radius as an f32 default_thickness of
-/// 0, and reading our own file back fails.
+/// accepted by the reader, but `encode_hair` wrote that radius as an f32 default_thickness of
+/// 0, and reading our own file back failed. Fixed: the writer rounds the diameter up to f32's
+/// smallest subnormal.
 #[test]
-#[ignore = "BUG (minor): hair_file.rs parse_hair accepts thickness 1.4e-45 (radius 2.3e-46), \
-            encode_hair writes it as default_thickness 0, and parse_hair rejects its own output"]
 fn encode_hair_of_subnormal_radius_reads_back() {
     let mut b = Vec::new();
     b.extend_from_slice(b"HAIR");
