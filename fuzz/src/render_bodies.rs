@@ -121,8 +121,8 @@ pub fn tfx(data: &[u8]) {
     }
 }
 
-/// Largest generated model (strands x points) the scene body builds: the generators accept up to
-/// 6.6e11 points (reported as a bug), which a fuzzer would find at once and abort on.
+/// Largest generated model (strands x points) the scene body builds, to keep each input fast
+/// (the generators themselves accept up to `generate::MAX_GENERATED_POINTS`).
 const SCENE_MODEL_POINTS_MAX: u64 = 20_000;
 
 /// Scene JSON (`SceneFile::parse`) and a `melanin-fit/1` result (`FitMelanin::parse`) on
@@ -196,10 +196,7 @@ fn check_scene(scene: &SceneFile) {
     }
     for (i, l) in sp.lights.iter().enumerate() {
         if let Ok(light) = l.to_light(&format!("lights[{i}]")) {
-            // Known bug (stress_scene::huge_light_direction_is_normalised): a direction whose
-            // length overflows comes back as the zero vector.
-            let known = !glam::DVec3::from_array(l.direction).length().is_finite();
-            assert!(known || unit(light.direction), "light {l:?} -> {light:?}");
+            assert!(unit(light.direction), "light {l:?} -> {light:?}");
         }
     }
     let _ = melanin_render::light::check_rgb("ambient", sp.ambient);
@@ -222,13 +219,7 @@ fn check_scene(scene: &SceneFile) {
     if generated_and_small {
         if let Ok(m) = scene.hair_model() {
             if let Err(e) = m.validate() {
-                // Known bugs: generators and transforms at the edge of their validated
-                // domain overflow to non-finite points or collapse segments
-                // (stress_geometry::swatch_at_the_edges_of_validate,
-                // stress_scene::overflowing_transform_is_an_error).
-                let e = e.to_string();
-                let known = e.contains("is not finite") || e.contains("zero-length segment");
-                assert!(known, "scene hair_model Ok but not renderable: {e}");
+                panic!("scene hair_model Ok but not renderable: {e}");
             }
         }
     }

@@ -96,14 +96,13 @@ impl Camera {
         if width == 0 || height == 0 {
             return Err(format!("image size must be positive, got {width} x {height}"));
         }
-        let back = (position - target).normalize_or_zero();
-        if back == DVec3::ZERO {
-            return Err("camera.position and camera.look_at coincide".into());
-        }
-        let right = up.cross(back).normalize_or_zero();
-        if right == DVec3::ZERO {
-            return Err("camera.up is parallel to the viewing direction".into());
-        }
+        let unit = crate::light::unit_direction;
+        let Some(back) = unit(position - target) else {
+            return Err(if position == target { "camera.position and camera.look_at coincide" } else { "camera.position - camera.look_at overflows f64" }.into());
+        };
+        let Some(right) = unit(up.cross(back)) else {
+            return Err(if up.is_finite() && up.cross(back).is_finite() { "camera.up is parallel to the viewing direction" } else { "camera.up overflows f64" }.into());
+        };
         let up = back.cross(right);
         Ok(Camera { position, right, up, back, projection, width, height })
     }

@@ -61,8 +61,8 @@ impl Default for FiberParams {
 /// Smallest and largest accepted eccentricity. eta*_1 = 1 + (eta - 1)(2 a^2 - 1) stays above 1
 /// only for a > 1/sqrt(2); the bound 0.75 keeps a margin, and 1/0.75 is the same ellipse turned
 /// by 90 degrees.
-const ECCENTRICITY_MIN: f64 = 0.75;
-const ECCENTRICITY_MAX: f64 = 1.0 / 0.75;
+pub const ECCENTRICITY_MIN: f64 = 0.75;
+pub const ECCENTRICITY_MAX: f64 = 1.0 / 0.75;
 
 fn check(name: &str, v: f64, ok: bool, range: &str) -> Result<(), String> {
     if !v.is_finite() {

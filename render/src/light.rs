@@ -29,13 +29,30 @@ pub struct LightSpec {
 impl LightSpec {
     /// Validated light; `key` names it in errors (e.g. "lights[0]").
     pub fn to_light(&self, key: &str) -> Result<DirectionalLight, String> {
-        let d = DVec3::from_array(self.direction);
-        if !d.is_finite() || d.length() == 0.0 {
+        let Some(direction) = unit_direction(DVec3::from_array(self.direction)) else {
             return Err(format!("{key}.direction must be a finite non-zero vector, got {:?}", self.direction));
-        }
+        };
         check_rgb(&format!("{key}.irradiance"), self.irradiance)?;
-        Ok(DirectionalLight { direction: d.normalize(), irradiance: self.irradiance })
+        Ok(DirectionalLight { direction, irradiance: self.irradiance })
     }
+}
+
+/// `v / |v|` for any finite non-zero `v`, None for zero or non-finite `v`. Where |v| would
+/// overflow (components above ~1e154) or underflow (below ~1e-154), `v` is first divided by
+/// its largest component, so [1e200, 1e200, 0] gives (0.707, 0.707, 0), not the zero vector.
+pub fn unit_direction(v: DVec3) -> Option<DVec3> {
+    if !v.is_finite() {
+        return None;
+    }
+    let len = v.length();
+    if len.is_finite() && len > 1e-150 {
+        return Some(v.normalize());
+    }
+    let m = v.abs().max_element();
+    if m == 0.0 {
+        return None;
+    }
+    Some((v / m).normalize())
 }
 
 /// An RGB triple of finite, non-negative values (radiance, irradiance, colour).

@@ -797,8 +797,11 @@ pub struct Marschner {
 impl Marschner {
     /// The model for `params`, with its energy normalisation table (module doc; built in about
     /// 1 ms in release, 1.7 ms for an eccentric fibre). Call [`FiberParams::validate`] first on user input; the functions stay
-    /// finite for any finite parameters but only mean something for valid ones.
-    pub fn new(params: FiberParams) -> Marschner {
+    /// finite for any finite parameters but only mean something for valid ones (an eccentricity
+    /// outside the validated range, where eta* of TRT would fall below 1, is clamped into it).
+    pub fn new(mut params: FiberParams) -> Marschner {
+        use crate::fiber::{ECCENTRICITY_MAX, ECCENTRICITY_MIN};
+        params.eccentricity = params.eccentricity.clamp(ECCENTRICITY_MIN, ECCENTRICITY_MAX);
         let mut m = Marschner {
             params,
             energy: EnergyScale::identity(),

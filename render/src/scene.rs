@@ -20,6 +20,15 @@ use crate::tfx::{self, TfxOptions};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Largest image [`SceneFile::settings`] accepts, in pixels (16384 x 16384, i.e. 2^28: one
+/// 16k-wide square frame). Larger sizes are refused with an error naming the keys, before any
+/// buffer is sized (the renderer counts pixels in u32).
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// Largest `render.grid_voxels` [`SceneFile::settings`] accepts (2^26 = 67 M voxels; the
+/// default is 200 000).
+pub const MAX_GRID_VOXELS: u64 = 1 << 26;
+
 /// A scene error: the message names the file, key or value at fault. All are bad input (the
 /// CLI exits with code 2).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -177,7 +186,8 @@ impl SceneFile {
         warnings
     }
 
-    /// The render settings after command-line overrides, validated.
+    /// The render settings after command-line overrides, validated: an image of at most
+    /// [`MAX_PIXELS`] pixels, a density grid of at most [`MAX_GRID_VOXELS`] voxels.
     pub fn settings(&self, o: &Overrides) -> Result<(RenderSettings, u32, u32), SceneError> {
         let r = &self.spec.render;
         let pos = |key: &str, v: i64, min: i64| -> Result<u32, SceneError> {
@@ -203,6 +213,11 @@ impl SceneFile {
         }
         if let Some(v) = r.grid_voxels {
             s.grid_voxels = pos("grid_voxels", v, 64)? as usize;
+            if s.grid_voxels as u64 > MAX_GRID_VOXELS {
+                return err(format!(
+                    "render.grid_voxels must be at most {MAX_GRID_VOXELS}, got {v}"
+                ));
+            }
         }
         let count = |key: &str, f: &str| match f {
             "rays" => Ok(FibreCount::Rays),
@@ -234,6 +249,13 @@ impl SceneFile {
         }
         if w == 0 || h == 0 {
             return err(format!("image size must be positive, got {w} x {h}"));
+        }
+        if w as u64 * h as u64 > MAX_PIXELS {
+            return err(format!(
+                "image size render.width x render.height (or --width x --height) = {w} x {h} = {} \
+                 pixels exceeds the limit of {MAX_PIXELS} (16384 x 16384)",
+                w as u64 * h as u64
+            ));
         }
         s.validate().map_err(SceneError)?;
         Ok((s, w, h))
@@ -287,6 +309,14 @@ impl SceneFile {
         if model.strands.is_empty() {
             return err("hair: the model has no strands");
         }
+        // The transform is checked (finite, scale > 0) but its result can still overflow or
+        // collapse (scale 1e308, 1e-300): the renderer must never see such points.
+        model.validate().map_err(|e| {
+            SceneError(format!(
+                "hair: the model after hair.transform and hair.radius is not renderable ({e}); \
+                 use a transform.scale of ordinary magnitude"
+            ))
+        })?;
         Ok(model)
     }
 

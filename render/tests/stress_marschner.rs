@@ -276,9 +276,6 @@ fn eccentricity_below_validate_range() {
 /// that promise at the worst unvalidated corner the brief names (eccentricity 0.5, where the
 /// eccentric index eta* of TRT drops to 0.45..0 and below 1).
 #[test]
-#[ignore = "BUG: marschner.rs Marschner::new promises finite output for any finite parameters, \
-            but eccentricity 0.5 (rejected by validate) gives NaN TRT at grazing theta_d: \
-            Section::new takes sqrt(eta*^2 - sin^2 theta_d) with eta* < 1"]
 fn unvalidated_eccentric_fibre_stays_finite() {
     let mut worst = None;
     for eta in [1.1, 1.55, 2.0, 3.0] {

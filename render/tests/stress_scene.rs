@@ -279,9 +279,6 @@ fn small_scene_builds_and_sources_are_checked() {
 /// pixel count as `(w * h) as usize` in u32 (4294967296 for 65536 x 65536 wraps to 0), and a
 /// density grid of u32::MAX voxels needs ~34 GB.
 #[test]
-#[ignore = "BUG: scene.rs SceneFile::settings accepts render.width = height = 65536 (u32 overflow \
-            of w * h in integrator.rs render) and render.grid_voxels = 4294967295 (density grid \
-            of 4.3e9 voxels); both should be an Err naming the key"]
 fn huge_render_sizes_are_rejected() {
     let base: Value = serde_json::from_str(&scenes()[0]).unwrap();
     for (key, val) in [("width", 65536u64), ("grid_voxels", u32::MAX as u64)] {
@@ -300,8 +297,6 @@ fn huge_render_sizes_are_rejected() {
 /// zero vector for it (glam's normalize of an infinite length) instead of the unit vector or an
 /// Err.
 #[test]
-#[ignore = "BUG: light.rs LightSpec::to_light([1e200, 1e200, 0]) returns Ok with direction \
-            (0, 0, 0): d.length() overflows to inf and normalize gives 0"]
 fn huge_light_direction_is_normalised() {
     let l = melanin_render::light::LightSpec {
         direction: [1e200, 1e200, 0.0],
@@ -320,9 +315,6 @@ fn huge_light_direction_is_normalised() {
 /// coincide", which is false (the difference overflows in normalize_or_zero); likewise an up
 /// vector of 1e200 is "parallel to the viewing direction".
 #[test]
-#[ignore = "BUG (minor): camera.rs Camera::look_at reports \"position and look_at coincide\" for \
-            a camera at (1e200, 0, 0) looking at the origin, and \"up is parallel\" for up \
-            (0, 1e200, 0): misleading messages for overflow"]
 fn far_camera_messages_are_true() {
     let c = melanin_render::camera::CameraSpec {
         projection: "orthographic".into(),
@@ -348,8 +340,6 @@ fn far_camera_messages_are_true() {
 /// The hair transform is validated (finite, scale > 0) but its result is not: a scale of 1e308
 /// turns a swatch into infinite points, and `hair_model` returns them as a model.
 #[test]
-#[ignore = "BUG: scene.rs SceneFile::hair_model returns Ok with non-finite points for \
-            hair.transform.scale = 1e308 (the transform overflows; the model is not re-validated)"]
 fn overflowing_transform_is_an_error() {
     let mut v: Value = serde_json::from_str(&scenes()[0]).unwrap();
     v["hair"]["swatch"]["strands"] = json!(4);
