@@ -35,7 +35,7 @@ use crate::bvh::{Bvh, FiberGeometry};
 use crate::camera::{Camera, Projection};
 use crate::dual_scattering::{DualScattering, TableResolution};
 use crate::integrator::{Mode, RenderScene, RenderSettings, StrandAbsorption};
-use crate::light::{check_rgb, DirectionalLight};
+use crate::light::DirectionalLight;
 use crate::marschner::{FiberAngles, Marschner};
 use crate::scene::{Overrides, SceneError, SceneFile};
 use crate::strand_melanin::StrandMelanin;
@@ -342,8 +342,7 @@ impl StrandAbsorption for CulledAbsorption {
 }
 
 /// A render scene built from a scene file with optional culling and a given dual-scattering
-/// table resolution, the way `SceneFile::build` does it (replicated from its public parts
-/// because the scene has no strand-filter hook yet; see the report to the renderer's owner).
+/// table resolution, the way `SceneFile::build` does it (from the same `SceneFile::parts`).
 pub struct BuiltScene {
     pub scene: RenderScene,
     pub settings: RenderSettings,
@@ -356,33 +355,8 @@ pub struct BuiltScene {
 
 /// Builds the scene (see [`BuiltScene`]); `cull` decides whether [`frustum_keep`] runs first.
 pub fn build_scene(sf: &SceneFile, overrides: &Overrides, cull: Cull, table: TableResolution) -> Result<BuiltScene, SceneError> {
-    let (settings, width, height) = sf.settings(overrides)?;
-    let sp = &sf.spec;
-    let camera = sp.camera.to_camera(width, height).map_err(SceneError)?;
-    let lights = sp
-        .lights
-        .iter()
-        .enumerate()
-        .map(|(i, l)| l.to_light(&format!("lights[{i}]")))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(SceneError)?;
-    let ambient = check_rgb("ambient", sp.ambient).map_err(SceneError)?;
-    let background = check_rgb("background", sp.background).map_err(SceneError)?;
-    if sp.jitter_seed < 0 {
-        return Err(SceneError(format!("jitter_seed must be >= 0, got {}", sp.jitter_seed)));
-    }
-    let params = sp.fiber.to_params().map_err(|e| SceneError(format!("fiber: {e}")))?;
+    let crate::scene::SceneParts { settings, width, height, camera, lights, ambient, background, params, model, melanin } = sf.parts(overrides)?;
     table.validate().map_err(SceneError)?;
-    let model = sf.hair_model()?;
-    let scalp = match &sp.scalp {
-        None => None,
-        Some(s) => Some(s.load(&sf.base_dir).map_err(|e| SceneError(format!("scalp: {e}")))?),
-    };
-    if sp.regions.is_empty() {
-        return Err(SceneError("regions: at least one region is needed".into()));
-    }
-    let melanin = StrandMelanin::for_model(&model, sp.regions.clone(), scalp.as_ref(), sp.jitter_seed as u64)
-        .map_err(|e| SceneError(format!("regions: {e}")))?;
     let region_names: Vec<String> = melanin.regions().iter().map(|r| r.name.clone()).collect();
     let has_ambient = ambient.iter().any(|&v| v > 0.0) && settings.mode != Mode::Path;
     let culling = if cull != Cull::Off {

@@ -6,12 +6,12 @@
 //! relative to the scene file and named in errors. The schema is documented in the README
 //! (text in notes/readme_render.md) and by data/swatch.json and data/head.json.
 use crate::bvh::{Bvh, FiberGeometry};
-use crate::camera::CameraSpec;
-use crate::fiber::FiberSpec;
+use crate::camera::{Camera, CameraSpec};
+use crate::fiber::{FiberParams, FiberSpec};
 use crate::generate::{self, HeadSpec, SwatchSpec};
 use crate::hair_file;
 use crate::integrator::{DualScattering, FibreCount, Mode, RenderScene, RenderSettings, StrandAbsorption};
-use crate::light::{check_rgb, LightSpec};
+use crate::light::{check_rgb, DirectionalLight, LightSpec};
 use crate::marschner::Marschner;
 use crate::scalp::ScalpSpec;
 use crate::strand_melanin::{Curve, RegionMelanin, StrandMelanin};
@@ -320,8 +320,11 @@ impl SceneFile {
         Ok(model)
     }
 
-    /// Builds the renderable scene (geometry in a BVH, melanin per strand, shading model).
-    pub fn build(&self, overrides: &Overrides) -> Result<(RenderScene, RenderSettings, SceneInfo), SceneError> {
+    /// Everything the scene file describes, validated and loaded, before the strands go into a
+    /// BVH: settings (after `overrides`), camera, lights, ambient, background, fibre
+    /// parameters, the hair model and its per-strand melanin. The shared first half of
+    /// [`SceneFile::build`] and of the planner's culled build.
+    pub fn parts(&self, overrides: &Overrides) -> Result<SceneParts, SceneError> {
         let (settings, width, height) = self.settings(overrides)?;
         let sp = &self.spec;
         let camera = sp.camera.to_camera(width, height).map_err(SceneError)?;
@@ -348,6 +351,13 @@ impl SceneFile {
         }
         let melanin = StrandMelanin::for_model(&model, sp.regions.clone(), scalp.as_ref(), sp.jitter_seed as u64)
             .map_err(|e| SceneError(format!("regions: {e}")))?;
+        Ok(SceneParts { settings, width, height, camera, lights, ambient, background, params, model, melanin })
+    }
+
+    /// Builds the renderable scene (geometry in a BVH, melanin per strand, shading model).
+    pub fn build(&self, overrides: &Overrides) -> Result<(RenderScene, RenderSettings, SceneInfo), SceneError> {
+        let SceneParts { settings, camera, lights, ambient, background, params, model, melanin, .. } = self.parts(overrides)?;
+        let sp = &self.spec;
         let region_colours = region_colours(&melanin, sp.scalp.as_ref());
         let mut geom = FiberGeometry::new();
         for s in &model.strands {
@@ -372,6 +382,21 @@ impl SceneFile {
         };
         Ok((scene, settings, info))
     }
+}
+
+/// The validated, loaded parts of a scene file, from [`SceneFile::parts`].
+pub struct SceneParts {
+    pub settings: RenderSettings,
+    /// Image size in pixels (after overrides).
+    pub width: u32,
+    pub height: u32,
+    pub camera: Camera,
+    pub lights: Vec<DirectionalLight>,
+    pub ambient: [f64; 3],
+    pub background: [f64; 3],
+    pub params: FiberParams,
+    pub model: HairModel,
+    pub melanin: StrandMelanin,
 }
 
 /// Facts about a built scene, for messages and AOVs.

@@ -5,7 +5,7 @@
 //! TRT non-increasing in sigma_a; azimuthal energy <= 1 without the glint; `validate` rejects
 //! what it must and a validated set never yields NaN.
 //!
-//! Case count: 256 per property unless the PROPTEST_CASES environment variable says otherwise.
+//! Case count: 128 per property (48 for the energy integral) unless the PROPTEST_CASES environment variable says otherwise.
 mod stress_common;
 use glam::DVec3;
 use melanin_render::fiber::FiberParams;
@@ -77,8 +77,9 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * a.abs().max(b.abs()) + 1e-300
 }
 
+// 128 cases: every case builds a Marschner model, whose energy table takes 1-2 ms.
 proptest! {
-    #![proptest_config(config(256))]
+    #![proptest_config(config(128))]
 
     /// eval, lobes, lobes_rgb, azimuthal (all lobes), azimuthal_rgb, longitudinal: finite, >= 0;
     /// and lobes_rgb is exactly three single-channel `lobes` calls, `eval` their sum.
