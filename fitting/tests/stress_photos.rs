@@ -246,7 +246,7 @@ fn sixteen_k_wide_photo_fits() {
 #[test]
 fn exr_with_nan_and_inf_marks_them_clipped_and_fits_the_rest() {
     let (w, h) = (32u32, 40u32);
-    let bad = |i: usize| i % 7 == 0;
+    let bad = |i: usize| i.is_multiple_of(7);
     let photo = exr("nan_inf.exr", w, h, |i| {
         if bad(i) {
             match i % 3 {

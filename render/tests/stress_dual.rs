@@ -196,10 +196,11 @@ fn check_averages(av: &Averages, theta: f64, s: f64) -> Result<(), TestCaseError
 proptest! {
     #![proptest_config(config(48))]
 
-    /// Random fibres at small random (and out-of-range) resolutions.
+    /// Random fibres at small random (and out-of-range) resolutions, down to 3 sigma_a columns
+    /// (where a subnormal secant used to give NaN slopes: `coarse_sigma_columns_give_nan_shading`).
     #[test]
     fn small_tables_keep_every_promise(
-        p in valid_params(), res in small_resolution(16),
+        p in valid_params(), res in small_resolution(3),
         queries in proptest::collection::vec(query(), 64),
     ) {
         let ds = DualScattering::with_resolution(Marschner::new(p), res);
@@ -306,22 +307,6 @@ fn coarse_sigma_columns_give_nan_shading() {
     assert!(ok(v), "shade = {v}: {:?}", ds.terms(&a, 0.63, 2.0));
 }
 
-proptest! {
-    #![proptest_config(config(48))]
-
-    /// The full property over coarse tables (3 .. 16 sigma_a columns), which found the NaN of
-    /// `coarse_sigma_columns_give_nan_shading` within a few dozen cases.
-    #[test]
-    fn coarse_tables_keep_every_promise(
-        p in valid_params(), res in small_resolution(3),
-        queries in proptest::collection::vec(query(), 64),
-    ) {
-        let ds = DualScattering::with_resolution(Marschner::new(p), res);
-        for q in &queries {
-            check_query(&ds, q)?;
-        }
-    }
-}
 
 /// `forward` at its documented edges: NaN / negative n is 0 crossings, +inf never arrives
 /// (unless a_f = 1), NaN / out-of-range a_f is clamped.
