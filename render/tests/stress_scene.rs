@@ -384,3 +384,21 @@ fn extreme_image_shapes_render() {
         assert!(out.coverage.iter().all(|c| (0.0..=1.0).contains(c)));
     }
 }
+
+/// The stricter checks (generators and `hair_model` validate what they build, segment lengths
+/// must not overflow or underflow) still accept every shipped scene's hair.
+#[test]
+fn shipped_scenes_build_renderable_hair() {
+    for name in [
+        "swatch.json",
+        "head.json",
+        "swatch10k.json",
+        "cycles/scenes/light_blonde.json",
+        "cycles/scenes/ombre.json",
+    ] {
+        let s = SceneFile::load(&data(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let m = s.hair_model().unwrap_or_else(|e| panic!("{name}: {e}"));
+        m.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+        s.settings(&Overrides::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+}
