@@ -402,3 +402,20 @@ fn shipped_scenes_build_renderable_hair() {
         s.settings(&Overrides::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }
+
+/// A scene asking for a huge generated model is refused up front by `hair_model`, with an error
+/// naming the key(s) (before: validate passed and the allocation aborted the process).
+#[test]
+fn huge_generated_hair_is_an_error_naming_the_keys() {
+    let base: Value = serde_json::from_str(&scenes()[0]).unwrap();
+    for (n, np) in [(10_000_000u64, 65_536u64), (100_000_000, 2), (2_000_000, 64)] {
+        let mut v = base.clone();
+        v["hair"]["swatch"]["strands"] = json!(n);
+        v["hair"]["swatch"]["points_per_strand"] = json!(np);
+        let s = SceneFile::parse(&v.to_string(), Path::new("huge.json")).unwrap();
+        match s.hair_model() {
+            Ok(m) => panic!("{n} x {np}: built {} strands", m.strands.len()),
+            Err(e) => assert!(e.0.contains("swatch.strands"), "{n} x {np}: {e}"),
+        }
+    }
+}
