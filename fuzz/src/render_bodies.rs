@@ -172,6 +172,12 @@ fn check_scene(scene: &SceneFile) {
                 w >= 1 && h >= 1 && s.spp >= 1,
                 "settings Ok with {w} x {h}, {s:?}"
             );
+            assert!(
+                w as u64 * h as u64 <= melanin_render::scene::MAX_PIXELS
+                    && s.grid_voxels as u64 <= melanin_render::scene::MAX_GRID_VOXELS,
+                "settings Ok with {w} x {h} pixels, {} voxels",
+                s.grid_voxels
+            );
             assert!(s.validate().is_ok());
             Some((w, h))
         }
