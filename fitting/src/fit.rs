@@ -475,6 +475,24 @@ fn prepare(spec: &FitSpec, photo: &Photo, px: &[crate::spec::RegionPixels], conf
                 g.pixels.len()
             )));
         }
+        // A region whose pixels average to no light in some channel (an all-black photo, or a
+        // float file after a black-level subtraction gone wrong) carries no information about
+        // its melanin: refuse it rather than fit noise around zero.
+        let (mut sum, mut n) = ([0.0f64; 3], 0.0f64);
+        for bin in &b {
+            let m = bin.members.len() as f64;
+            for c in 0..3 {
+                sum[c] += bin.mean[c] * m;
+            }
+            n += m;
+        }
+        let mean = sum.map(|v| v / n.max(1.0));
+        if mean.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err(FitError::Input(format!(
+                "regions[{r}] (\"{}\"): its pixels average to linear ({:.3e}, {:.3e}, {:.3e}), not above 0 in every channel: the photo shows no light from this hair (an all-black image, or negative values in a float file?)",
+                spec.regions[r].name, mean[0], mean[1], mean[2]
+            )));
+        }
         bins.extend(b);
     }
     let pixels = px.iter().map(|p| (p.pixels.len(), p.clipped)).collect();

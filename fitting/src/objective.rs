@@ -339,7 +339,8 @@ impl<'a> Objective<'a> {
         let mut r = Vec::with_capacity(self.obs.len() * 3 + self.layout.len);
         for (o, pr) in self.obs.iter().zip(&pred) {
             for (pc, oc) in pr.iter().zip(&o.mean) {
-                r.push(o.weight * ((pc + self.eps).ln() - (oc + self.eps).ln()));
+                // A bin mean at or below 0 (float noise around black) is read as 0.
+                r.push(o.weight * ((pc + self.eps).ln() - (oc.max(0.0) + self.eps).ln()));
             }
         }
         let l = &self.layout;

@@ -53,13 +53,39 @@ pub fn gauss_newton(obj: &Objective, p: &[f64]) -> Uncertainty {
     let dof = n_data as f64 - m as f64;
     let s2 = if dof >= 1.0 { (rss / dof).max(1.0) } else { 1.0 };
     let jtj = jac.transpose() * &jac;
-    // The priors make J^T J positive definite; the pseudo-inverse guards against round-off.
-    let cov = match jtj.clone().cholesky() {
-        Some(ch) => ch.inverse(),
-        None => jtj.pseudo_inverse(1e-12).unwrap_or_else(|_| DMatrix::from_diagonal_element(m, m, 1e6)),
-    };
+    let cov = covariance(jtj);
     let std_q = (0..m).map(|i| (cov[(i, i)].max(0.0) * s2).sqrt()).collect();
     Uncertainty { std_q, noise: s2.sqrt(), rss, n_data }
+}
+
+/// Variance given to a direction the data and priors do not constrain at all (its std then caps
+/// at the whole range).
+pub const UNCONSTRAINED_VARIANCE: f64 = 1e12;
+
+/// (J^T J)^-1 where it exists. Where it does not, the directions the data cannot see get
+/// [`UNCONSTRAINED_VARIANCE`], never 0: a pseudo-inverse would give them zero variance, i.e.
+/// claim certainty about what the photo does not show (a photo without information, such as a
+/// uniform image, has J = 0 along the melanin). A non-finite J^T J (overflowing residuals) is
+/// never decomposed (nalgebra's SVD does not converge on it): every entry is then
+/// unconstrained.
+fn covariance(jtj: DMatrix<f64>) -> DMatrix<f64> {
+    let m = jtj.nrows();
+    if jtj.iter().any(|v| !v.is_finite()) {
+        return DMatrix::from_diagonal_element(m, m, UNCONSTRAINED_VARIANCE);
+    }
+    if let Some(ch) = jtj.clone().cholesky() {
+        let inv = ch.inverse();
+        if inv.iter().all(|v| v.is_finite()) {
+            return inv;
+        }
+    }
+    // Symmetric eigen-decomposition: invert the eigenvalues above a relative floor, give the
+    // others the unconstrained variance.
+    let eig = jtj.symmetric_eigen();
+    let top = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+    let floor = (top * 1e-12).max(1e-300);
+    let inv_l = eig.eigenvalues.map(|l| if l > floor { 1.0 / l } else { UNCONSTRAINED_VARIANCE });
+    &eig.eigenvectors * DMatrix::from_diagonal(&inv_l) * eig.eigenvectors.transpose()
 }
 
 /// The std of rho from rho and the std of c = rho^2 (module doc), capped at 1 (the whole range).
@@ -73,6 +99,20 @@ pub fn rho_std(rho: f64, std_c: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unseen_directions_are_unconstrained_not_certain() {
+        // J^T J of rank 1 in 2 parameters: the second direction has no information.
+        let jtj = DMatrix::from_row_slice(2, 2, &[4.0, 0.0, 0.0, 0.0]);
+        let c = covariance(jtj);
+        assert!((c[(0, 0)] - 0.25).abs() < 1e-12 && c[(1, 1)] >= UNCONSTRAINED_VARIANCE * 0.99, "{c}");
+        let bad = DMatrix::from_row_slice(2, 2, &[f64::INFINITY, 0.0, 0.0, 1.0]);
+        assert!(covariance(bad)[(1, 1)] >= UNCONSTRAINED_VARIANCE * 0.99);
+        // A regular matrix: the plain inverse.
+        let ok = DMatrix::from_row_slice(2, 2, &[2.0, 1.0, 1.0, 2.0]);
+        let c = covariance(ok);
+        assert!((c[(0, 0)] - 2.0 / 3.0).abs() < 1e-12 && (c[(0, 1)] + 1.0 / 3.0).abs() < 1e-12);
+    }
 
     #[test]
     fn rho_std_limits() {
