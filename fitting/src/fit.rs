@@ -481,8 +481,8 @@ fn prepare(spec: &FitSpec, photo: &Photo, px: &[crate::spec::RegionPixels], conf
         let (mut sum, mut n) = ([0.0f64; 3], 0.0f64);
         for bin in &b {
             let m = bin.members.len() as f64;
-            for c in 0..3 {
-                sum[c] += bin.mean[c] * m;
+            for (a, v) in sum.iter_mut().zip(bin.mean) {
+                *a += v * m;
             }
             n += m;
         }
