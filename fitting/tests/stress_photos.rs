@@ -291,14 +291,10 @@ fn exr_uniform_case(name: &str, c: [f32; 3]) {
     }
 }
 
-/// Found by this suite: uncertainty.rs gauss_newton calls nalgebra's pseudo_inverse (SVD) on a
-/// J^T J that is not finite, and the SVD never converges, so `run_fit` hangs forever (seen:
-/// 100% CPU in nalgebra::linalg::svd::SVD::new_unordered under gauss_newton, no return in 60 s).
-/// Negative linear values pass `Photo::from_linear` (only non-finite ones are marked clipped).
+/// Found by this suite (fixed): uncertainty.rs gauss_newton called nalgebra's pseudo_inverse
+/// (SVD) on a J^T J that was not finite, and the SVD never converged, so `run_fit` hung on a
+/// 32x40 EXR of linear (-0.05, -0.02, -0.01) with exposure auto. Now an error or a flagged fit.
 #[test]
-#[ignore = "BUG: fitting/src/uncertainty.rs gauss_newton hangs (nalgebra SVD in pseudo_inverse on a \
-            non-finite J^T J never converges) for a 32x40 EXR of linear (-0.05, -0.02, -0.01), \
-            exposure auto; photo.rs accepts negative linear values unflagged"]
 fn exr_negative_values() {
     exr_uniform_case("negative.exr", [-0.05, -0.02, -0.01]);
 }
@@ -343,16 +339,13 @@ fn empty_and_truncated_files_are_errors_naming_the_file() {
     }
 }
 
-/// Found by this suite: photos that carry no information about the hair come back as an Ok fit
-/// with a standard deviation of exactly 0, i.e. a claim of certainty. A uniform EXR at
+/// Found by this suite (fixed): photos that carry no information about the hair came back as an
+/// Ok fit with a standard deviation of exactly 0, i.e. a claim of certainty. A uniform EXR at
 /// f32::MAX and one at 1e-40 (exposure auto) both give rho_e 0.0589, rho_p 0.03 +- 0 (the same
 /// numbers for photos 10^78 apart in level, flagged only with "weak orientation"); an all-black
 /// PNG gives rho_e 0.60 +- 0.00 while its "dark hair" warning says "trust the std". Expected: an
 /// Err, or a std > 0 (and for the EXRs a warning about the level).
 #[test]
-#[ignore = "BUG: fitting (fit.rs / uncertainty.rs): uniform 32x40 EXR of f32::MAX or 1e-40, exposure \
-            auto, fits rho_e 0.0589 rho_p 0.03 with std 0; all-black 32x40 PNG, exposure auto, \
-            rho_e 0.60 +- 0.00"]
 fn information_free_photos_do_not_claim_certainty() {
     let cases = [
         ("max.exr", exr("max2.exr", 32, 40, |_| [f32::MAX; 3])),
