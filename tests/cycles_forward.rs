@@ -1385,3 +1385,44 @@ fn diagnose_fast_test_grid() {
         }
     }
 }
+
+/// The swatch white furnace of our own modes (non-absorbing fibres of the light_blonde scene,
+/// no sun, uniform radiance 1, the 64 x 64 path crop) for fibre variants: Marschner's three
+/// lobes or with the residual p >= 3, and glint 0.5 or 1. `cargo test --release --test
+/// cycles_forward diagnose_swatch_furnace -- --ignored --nocapture` (~1 min).
+#[test]
+#[ignore]
+fn diagnose_swatch_furnace() {
+    let text = std::fs::read_to_string(scene_path("light_blonde"))
+        .unwrap()
+        .replace("\"eumelanin\": 0.07", "\"eumelanin\": 0.0")
+        .replace("\"pheomelanin\": 0.06", "\"pheomelanin\": 0.0");
+    let base: serde_json::Value = serde_json::from_str(&text).unwrap();
+    println!("| residual | glint | path | dual | single |\n| --- | --- | --- | --- | --- |");
+    for (residual, glint) in [(false, 0.5), (true, 0.5), (false, 1.0), (true, 1.0)] {
+        let mut spec = base.clone();
+        spec["lights"] = serde_json::json!([]);
+        spec["ambient"] = serde_json::json!([1.0, 1.0, 1.0]);
+        spec["fiber"]["glint_scale"] = serde_json::json!(glint);
+        let sf = SceneFile::parse(&spec.to_string(), &scene_path("light_blonde")).unwrap();
+        let mut row = format!("| {residual} | {glint} |");
+        for mode in [Mode::Path, Mode::Dual, Mode::Single] {
+            let (mut scene, mut s, _) = sf
+                .build(&Overrides {
+                    mode: Some(mode),
+                    spp: Some(16),
+                    ..Overrides::default()
+                })
+                .unwrap();
+            s.seed = 1;
+            scene.camera = crop_camera(PATH_CROP);
+            let params = scene.shading.model.params;
+            scene.shading = melanin_render::dual_scattering::DualScattering::new(
+                melanin_render::marschner::Marschner::with_residual(params, residual),
+            );
+            let m = render(&scene, &s).mean_rect(0, 0, 64, 64);
+            row.push_str(&format!(" {:.3} |", m[0]));
+        }
+        println!("{row}");
+    }
+}

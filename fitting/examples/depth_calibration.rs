@@ -28,8 +28,9 @@ fn main() {
             for sub in 0..4 {
                 let (o, d) = sc.camera.ray(px as f64 + 0.25 + 0.5 * (sub % 2) as f64, py as f64 + 0.25 + 0.5 * (sub / 2) as f64);
                 if let Some(h) = sc.bvh.intersect(o, d, 0.0, 1e9, None) {
-                    let ex = sc.bvh.self_exclusion(h.strand, h.segment, h.axis_point, l);
-                    let n = sc.bvh.count_crossings(h.axis_point, l, 1e-6, 1e9, Some(ex));
+                    // From the surface point the camera ray entered, as the renderer counts (issue 3).
+                    let ex = sc.bvh.self_exclusion(h.strand, h.segment, h.point, l);
+                    let n = sc.bvh.count_crossings(h.point, l, 0.0, 1e9, Some(ex));
                     hist[n.min(15)] += 1;
                     n_sum += n as f64;
                     let tilt = h.tangent.z.clamp(-1.0, 1.0).asin().to_degrees();

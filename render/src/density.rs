@@ -148,7 +148,7 @@ impl DensityGrids {
     }
 
     /// Fits, per direction j, the factor kappa_j of the Poisson visibility exp(-kappa_j n) to
-    /// exact shadow rays from `points` (fibre axis points given as (point, strand, segment),
+    /// exact shadow rays from `points` (fibre surface points given as (point, strand, segment),
     /// typically the camera's first hits): kappa_j makes the mean of exp(-kappa_j n_grid) equal
     /// the fraction of points whose exact count toward j (own fibre excluded) is zero.
     ///

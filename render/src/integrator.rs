@@ -1,10 +1,13 @@
 //! The strand renderer's image loop and its `dual` and `single` shading modes (the `path`
 //! reference lives in path_tracer.rs).
 //!
-//! Every camera sample that meets a fibre is shaded at the closest point of the fibre's axis
-//! (the Marschner model is a far-field model, averaged over the fibre's width), with the view
-//! direction wo toward the camera, the strand's tangent u (root -> tip) and the absorption
-//! sigma_a of the strand at the hit's t.
+//! Every camera sample that meets a fibre is shaded with the frame of the closest point of the
+//! fibre's axis (the Marschner model is a far-field model, averaged over the fibre's width),
+//! with the view direction wo toward the camera, the strand's tangent u (root -> tip) and the
+//! absorption sigma_a of the strand at the hit's t. Shadow rays, fibre counts and the ambient
+//! visibility start at the surface point the camera ray entered, with the fibre's own tube
+//! excluded (`Bvh::self_exclusion`), as Cycles does: the axis point of a strand in an
+//! interpenetrating swatch lies inside another strand for about a quarter of the visible hits.
 //!
 //! * `dual` (Zinke et al. 2008): for each directional light, the number n of fibres between the
 //!   shading point and the light, then `DualScattering::shade_rgb(wi, wo, u, sigma_a, n)`, times
@@ -243,7 +246,7 @@ fn calibration_points(scene: &RenderScene, seed: u64) -> Vec<(DVec3, usize, usiz
     for _ in 0..RAYS {
         let (o, d) = cam.ray(rng.uniform() * cam.width as f64, rng.uniform() * cam.height as f64);
         if let Some(h) = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) {
-            out.push((h.axis_point, h.strand, h.segment));
+            out.push((h.point, h.strand, h.segment));
             if out.len() == POINTS {
                 break;
             }
@@ -366,7 +369,9 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
 
 /// Radiance toward wo from a fibre hit, `dual` or `single` mode.
 fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, wo: DVec3) -> [f64; 3] {
-    let x = hit.axis_point;
+    // Light queries start at the surface point the camera ray entered (not the axis, which in
+    // interpenetrating hair often lies inside another strand); the frame is the axis tangent.
+    let x = hit.point;
     let u = hit.tangent;
     let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
     let mut l = [0.0; 3];
@@ -430,7 +435,7 @@ struct Dir {
 fn ambient(scene: &RenderScene, settings: &RenderSettings, grids: &DensityGrids, hit: &Hit, wo: DVec3, sigma: [f64; 3]) -> [f64; 3] {
     let ds = &scene.shading;
     let mode = settings.mode;
-    let (x, u) = (hit.axis_point, hit.tangent);
+    let (x, u) = (hit.point, hit.tangent);
     let sin_o = wo.dot(u).clamp(-1.0, 1.0);
     let theta_o = sin_o.asin();
     let cos_o = (1.0 - sin_o * sin_o).sqrt();

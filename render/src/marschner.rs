@@ -129,6 +129,33 @@
 //!   t = 1 - smoothstep is the continuous continuation; t = smoothstep(...) (as some public
 //!   implementations read it) would switch the glint off at eta' = 2 and back on at large eta'.
 //!
+//! # Residual lobe: the paths p >= 3 (not in the paper; d'Eon et al. 2011, Chiang et al. 2016)
+//! The paper stops at TRT; a smooth fibre sends the rest of the light, the paths with p >= 3
+//! internal segments (TRRT, TRRRT, ...), out as well: at sigma_a = 0 their h-average is
+//! 1/2 int (1-F) F^2 dh, 0.008 at normal incidence and growing toward grazing theta_d, and in a
+//! thick light swatch every event's loss compounds (docs/furnace.md: a 6 % loss per event made
+//! the swatch furnace 0.40). With Marschner's own per-root attenuation
+//! A(p, h) = (1-F)^2 F^(p-1) T^p (F_int = F, T the one-crossing transmittance of that root) the
+//! orders p >= 3 sum as a geometric series,
+//!
+//! ```text
+//! A_res(h) = sum_{p >= 3} A(p, h) = A(2, h) F T / (1 - F T) = (1-F)^2 F^2 T^3 / (1 - F T)
+//! N_res(theta_d) = 1/(2 pi) * 1/2 int_{-1}^{1} A_res(h) dh        (uniform in phi)
+//! S_res = M_TRT(theta_i, theta_r) N_res / cos^2(theta_d)
+//! ```
+//!
+//! the residual term of d'Eon 2011 and Chiang 2016 (A_pmax = A_{pmax-1} f T / (1 - f T)), made
+//! far-field like our other lobes by averaging over h (our S is the fibre's width average;
+//! Chiang evaluates it at the ray's h). Azimuthally uniform, because the exits of many internal
+//! reflections spread over the circle. Longitudinally it takes TRT's M_p, shift and width: the
+//! width is what d'Eon and Chiang use for p >= 3 (their v_p = v_TRT), and TRT's shift is the
+//! nearest order's (Chiang drops the shift for p >= 3; the orders beyond TRT would continue
+//! Marschner's progression of shifts, which nobody measured). Sharing TRT's M_p lets the
+//! residual ride in the TRT slot of every `[f64; 3]` lobe array (dual scattering's tables, the
+//! fitter's surrogate and the energy normalisation integrate it without a change of shape);
+//! [`Marschner::residual`] gives it alone. Eccentric fibres: the residual uses the round eta
+//! (the paper makes only TRT eccentric). The energy normalisation below is built with it.
+//!
 //! # Eccentricity (paper sec. 4.4)
 //! The TRT lobe of an elliptical fibre of axis ratio a uses eta*(phi_h) =
 //! ((eta*_1 + eta*_2) + cos(2 phi_h)(eta*_1 - eta*_2))/2 in place of eta, with
@@ -148,7 +175,10 @@ pub enum Lobe {
     R,
     /// Two transmissions (p = 1).
     TT,
-    /// Transmission, internal reflection, transmission (p = 2).
+    /// Transmission, internal reflection, transmission (p = 2). By default
+    /// ([`Marschner::new`]) the TRT slot of every `[f64; 3]` lobe array also carries the residual
+    /// lobe of the paths p >= 3, which shares TRT's M_p (module doc, "Residual lobe");
+    /// [`Marschner::residual`] and [`Marschner::azimuthal_residual`] give it alone.
     TRT,
 }
 
@@ -384,6 +414,55 @@ impl Section {
         for (o, s) in out.iter_mut().zip(sigma) {
             // exp underflows to 0 for black hair (sigma_a len > ~745): harmless, never NaN.
             *o = geo * (-s * len).exp();
+        }
+        out
+    }
+}
+
+/// Gauss-Legendre rule on gamma in [0, pi/2] (nodes, weights), 16 points: the h-average of the
+/// residual lobe's attenuation, a smooth function of gamma (no roots, no caustic) that turns
+/// steeply only where the Fresnel factor rises toward grazing gamma (8 points were 7.5 % off
+/// there, 12 points 0.6 %, 16 points 5e-5). Checked against a 4000-point midpoint rule in
+/// `residual_rule_is_accurate`.
+const RESIDUAL_GL: [(f64, f64); 16] = {
+    const X: [f64; 8] = [
+        0.095_012_509_837_637_44, 0.281_603_550_779_258_9, 0.458_016_777_657_227_4, 0.617_876_244_402_643_8,
+        0.755_404_408_355_003, 0.865_631_202_387_831_8, 0.944_575_023_073_232_6, 0.989_400_934_991_649_9,
+    ];
+    const W: [f64; 8] = [
+        0.189_450_610_455_068_47, 0.182_603_415_044_923_6, 0.169_156_519_395_002_42, 0.149_595_988_816_576_82,
+        0.124_628_971_255_533_95, 0.095_158_511_682_492_9, 0.062_253_523_938_647_776, 0.027_152_459_411_751_85,
+    ];
+    let q = FRAC_PI_2 / 2.0;
+    let mut out = [(0.0, 0.0); 16];
+    let mut i = 0;
+    while i < 8 {
+        out[2 * i] = (q * (1.0 - X[i]), q * W[i]);
+        out[2 * i + 1] = (q * (1.0 + X[i]), q * W[i]);
+        i += 1;
+    }
+    out
+};
+
+impl Section {
+    /// The h-average of the residual attenuation, 1/2 int_{-1}^{1} A_res(h) dh with
+    /// A_res = sum_{p >= 3} (1-F)^2 F^(p-1) T^p = (1-F)^2 F^2 T^3 / (1 - F T) (module doc,
+    /// "Residual lobe"), per channel. Even in h, so int_0^{pi/2} A_res(sin g) cos g dg.
+    #[inline]
+    fn residual_mean<const C: usize>(&self, sigma: &[f64; C]) -> [f64; C] {
+        let mut out = [0.0; C];
+        for &(g, w) in RESIDUAL_GL.iter() {
+            let (sg, cg) = g.sin_cos();
+            let f = self.fresnel(cg);
+            let geo = (1.0 - f) * (1.0 - f) * f * f * w * cg;
+            let len = self.chord(sg);
+            for (o, s) in out.iter_mut().zip(sigma) {
+                let t = (-s * len).exp();
+                // F T < 1 always (F < 1 for |gamma| < pi/2 off grazing theta_d, T <= 1); the
+                // floor guards F -> 1 at theta_d = +-pi/2 with sigma_a = 0, where (1-F)^2
+                // vanishes faster than 1 - F T.
+                *o += geo * t * t * t / (1.0 - f * t).max(1e-300);
+            }
         }
         out
     }
@@ -792,6 +871,9 @@ pub struct Marschner {
     /// tabulated from them there; build a new model for other parameters.
     pub params: FiberParams,
     energy: EnergyScale,
+    /// The residual lobe p >= 3 is included (module doc, "Residual lobe"; default true,
+    /// [`Marschner::with_residual`]).
+    residual: bool,
 }
 
 impl Marschner {
@@ -801,10 +883,29 @@ impl Marschner {
     pub fn new(params: FiberParams) -> Marschner {
         let mut m = Marschner {
             params,
+            residual: true,
             energy: EnergyScale::identity(),
         };
         m.energy = EnergyScale::build(&m);
         m
+    }
+
+    /// The model with (`true`, what [`Marschner::new`] builds) or without (`false`: the paper's
+    /// three lobes R, TT, TRT) the residual lobe of the paths p >= 3; the energy normalisation
+    /// is rebuilt for the choice.
+    pub fn with_residual(params: FiberParams, residual: bool) -> Marschner {
+        let mut m = Marschner::new(params);
+        if m.residual != residual {
+            m.residual = residual;
+            m.energy = EnergyScale::identity();
+            m.energy = EnergyScale::build(&m);
+        }
+        m
+    }
+
+    /// True when the residual lobe p >= 3 is part of the model ([`Marschner::with_residual`]).
+    pub fn has_residual(&self) -> bool {
+        self.residual
     }
 
     /// d(theta) in (0, 1], the per-direction factor of the reciprocal energy normalisation:
@@ -823,7 +924,8 @@ impl Marschner {
 
     /// int_{-pi}^{pi} N_p(theta_d, phi) dphi at sigma_a = 0 per lobe [R, TT, TRT]: the energy
     /// each lobe takes out of a smooth fibre at theta_d (for an eccentric fibre, TRT averaged
-    /// over the orientation as in [`Marschner::azimuthal`]). By the root formula's change of
+    /// over the orientation as in [`Marschner::azimuthal`]; the TRT slot includes the residual
+    /// lobe p >= 3 unless built without it). By the root formula's change of
     /// variables these are h-averages: 1/2 int A(p, h) dh for R and TT, and for TRT the same
     /// with the caustic fade inside, plus the glint's closed-form integral. Midpoint rule in
     /// gamma (48 points on [0, pi/2]); `render/tests/marschner.rs` checks it against the
@@ -853,7 +955,12 @@ impl Marschner {
                 .sum::<f64>()
                 / ECCENTRIC_NODES as f64
         };
-        [r * hg, tt * hg, trt]
+        let res = if self.residual {
+            sec.residual_mean(&[0.0])[0]
+        } else {
+            0.0
+        };
+        [r * hg, tt * hg, trt + res]
     }
 
     /// alpha_p, the longitudinal shift of lobe p in theta_h (radians): alpha_R,
@@ -939,11 +1046,33 @@ impl Marschner {
             return self.azimuthal(lobe, theta_d, phi, sigma_a);
         }
         let eta = self.eta_star(phi_h);
-        self.n_trt(
-            &Section::new(eta, theta_d.clamp(-FRAC_PI_2, FRAC_PI_2)),
-            wrap_angle(phi),
-            &[sigma_a.max(0.0)],
-        )[0]
+        let theta_d = theta_d.clamp(-FRAC_PI_2, FRAC_PI_2);
+        let n = self.n_trt(&Section::new(eta, theta_d), wrap_angle(phi), &[sigma_a.max(0.0)])[0];
+        n + self.azimuthal_residual(theta_d, sigma_a)
+    }
+
+    /// N_res(theta_d) (1/rad), the residual lobe of the paths p >= 3 (module doc, "Residual
+    /// lobe"): uniform in phi, 1/(2 pi) times the h-average of (1-F)^2 F^2 T^3 / (1 - F T) for
+    /// one channel's sigma_a (per unit radius; negative is taken as 0). 0 for a model without
+    /// it ([`Marschner::with_residual`]). It is part of the TRT slot of [`Marschner::azimuthal`],
+    /// [`Marschner::azimuthal_rgb`] and [`Marschner::lobes`]; this gives it alone.
+    pub fn azimuthal_residual(&self, theta_d: f64, sigma_a: f64) -> f64 {
+        if !self.residual {
+            return 0.0;
+        }
+        let sec = Section::new(self.params.eta, theta_d.clamp(-FRAC_PI_2, FRAC_PI_2));
+        sec.residual_mean(&[sigma_a.max(0.0)])[0] / TAU
+    }
+
+    /// S_res = M_TRT N_res / cos^2(theta_d) (1/sr): the residual lobe's share of the TRT slot
+    /// of [`Marschner::lobes`] (energy normalisation included), for one channel's sigma_a.
+    pub fn residual(&self, a: &FiberAngles, sigma_a: f64) -> f64 {
+        let ti = a.theta_i.clamp(-FRAC_PI_2, FRAC_PI_2);
+        let tr = a.theta_r.clamp(-FRAC_PI_2, FRAC_PI_2);
+        let td = 0.5 * (tr - ti);
+        let cos_td = td.cos();
+        let inv_cos2 = 1.0 / (cos_td * cos_td).max(COS2_THETA_D_MIN);
+        self.longitudinal(Lobe::TRT, ti, tr, 0.0) * inv_cos2 * self.azimuthal_residual(td, sigma_a)
     }
 
     /// eta*(phi_h) of the paper's sec. 4.4 for the fibre's eccentricity (= eta when round).
@@ -998,6 +1127,12 @@ impl Marschner {
                 }
                 acc
             };
+            if self.residual {
+                let res = sec.residual_mean(&sigma);
+                for (o, r) in out[2].iter_mut().zip(res) {
+                    *o += r / TAU;
+                }
+            }
         }
         out
     }
@@ -1124,7 +1259,8 @@ impl Marschner {
         e
     }
 
-    /// S_p = M_p N_p / cos^2(theta_d) per lobe [R, TT, TRT], 1/sr, for one channel's sigma_a.
+    /// S_p = M_p N_p / cos^2(theta_d) per lobe [R, TT, TRT], 1/sr, for one channel's sigma_a
+    /// (the TRT slot includes the residual lobe p >= 3 when the model has the residual lobe ([`Marschner::has_residual`])).
     /// theta_i and theta_r are clamped to [-pi/2, pi/2] (values outside are not directions) and
     /// phi is wrapped.
     pub fn lobes(&self, a: &FiberAngles, sigma_a: f64) -> [f64; 3] {
@@ -1192,7 +1328,10 @@ mod tests {
         centre.set_table(d);
         assert!(centre.one_lo > centre.one_hi);
         let default = Marschner::new(FiberParams::default()).energy;
-        assert!(default.one_lo < -1.4 && default.one_hi > 1.4);
+        // With the residual lobe and k_G = 1 the paper's form exceeds 1 from theta ~ 24 deg on
+        // (its albedo there was 0.97 - 1.0 without them), so the default table is 1 on about
+        // [-85, 24] deg.
+        assert!(default.one_lo < -1.4 && default.one_hi > 0.35, "{} {}", default.one_lo, default.one_hi);
         for e in [&default, &core.energy, &centre] {
             for k in 0..=20000 {
                 let t = -FRAC_PI_2 + PI * k as f64 / 20000.0;
@@ -1210,6 +1349,47 @@ mod tests {
             core.energy.d[j45] < 1.0,
             "the core table is scaled at 44.5 deg"
         );
+    }
+
+    #[test]
+    fn residual_rule_is_accurate() {
+        // The 8-point Gauss-Legendre h-average against a 4000-point midpoint rule, over theta_d
+        // and sigma_a (white to black hair), and the closed form at sigma_a = 0: the geometric
+        // series of (1-F)^2 F^(p-1) summed term by term.
+        for &eta in &[1.3, 1.55, 2.0] {
+            for k in 0..=9 {
+                let td = (k as f64 * 10.0).to_radians().min(FRAC_PI_2 - 1e-6);
+                let sec = Section::new(eta, td);
+                for &sig in &[0.0, 0.3, 4.0, 20.0] {
+                    let gl = sec.residual_mean(&[sig])[0];
+                    let n = 4000;
+                    let hg = FRAC_PI_2 / n as f64;
+                    let (mut mid, mut series) = (0.0, 0.0);
+                    for i in 0..n {
+                        let g = (i as f64 + 0.5) * hg;
+                        let (sg, cg) = g.sin_cos();
+                        let f = sec.fresnel(cg);
+                        let t = (-sig * sec.chord(sg)).exp();
+                        mid += (1.0 - f).powi(2) * f * f * t.powi(3) / (1.0 - f * t) * cg * hg;
+                        let mut term = (1.0 - f).powi(2) * f * f * t.powi(3);
+                        let mut acc = 0.0;
+                        for _ in 0..200_000 {
+                            acc += term;
+                            term *= f * t;
+                            if term < 1e-17 * acc {
+                                break;
+                            }
+                        }
+                        series += acc * cg * hg;
+                    }
+                    // Near grazing theta_d, F -> 1 and the series converges too slowly to sum.
+                    if k <= 8 {
+                        assert!((mid - series).abs() <= 1e-12 + 1e-6 * series, "closed form vs series: {mid} {series}");
+                    }
+                    assert!(gl >= 0.0 && (gl - mid).abs() <= 1e-4 * mid + 1e-12, "eta {eta} theta_d {td} sigma {sig}: GL {gl} vs {mid}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -7,7 +7,8 @@
 //! * next-event estimation to every directional light: a shadow ray (fibres are opaque to it),
 //!   and if unoccluded E S(wi, wo) cos(theta_i);
 //! * a new direction is drawn from a mixture: a lobe p chosen by its approximate energy, theta_i
-//!   from the lobe's Gaussian M_p, phi through Marschner's phi(p, h) with h uniform in [-1, 1];
+//!   from the lobe's Gaussian M_p, phi through Marschner's phi(p, h) with h uniform in [-1, 1]
+//!   (the residual lobe p >= 3: TRT's Gaussian and a uniform phi);
 //!   plus a small share of uniform sphere directions so every direction has a positive density.
 //!   The path weight is multiplied by S cos(theta_i) / pdf with the exact mixture pdf;
 //! * Russian roulette after a few bounces; rays that leave the hair see the ambient radiance.
@@ -122,15 +123,18 @@ fn solve_gamma(a: f64, b: f64, y: f64, out: &mut Vec<f64>) {
 pub struct LobeSampler<'a> {
     pub model: &'a Marschner,
     pub frame: FiberFrame,
-    /// Selection probabilities of R, TT, TRT (sum 1).
-    pub probs: [f64; 3],
+    /// Selection probabilities of R, TT, TRT and the residual p >= 3 (sum 1; the residual's
+    /// is 0 when the model has no residual lobe).
+    pub probs: [f64; 4],
 }
 
 impl<'a> LobeSampler<'a> {
     /// Lobe probabilities from an approximate energy of each lobe at normal incidence:
-    /// R ~ F0, TT ~ (1 - F0)^2 T, TRT ~ (1 - F0)^2 F_int T^2, with T the mean one-crossing
-    /// transmittance exp(-1.6 sigma_a / cos theta_t) (mean chord 2 cos(gamma_t) ~ 1.6 radii),
-    /// averaged over the channels with weights `weight` (the path throughput).
+    /// R ~ F0, TT ~ (1 - F0)^2 T, TRT ~ (1 - F0)^2 F_int T^2, residual ~ (1 - F0)^2 F_int^2 T^3 /
+    /// (1 - F_int T), with T the mean one-crossing transmittance exp(-1.6 sigma_a / cos theta_t)
+    /// (mean chord 2 cos(gamma_t) ~ 1.6 radii), averaged over the channels with weights
+    /// `weight` (the path throughput). The residual lobe is sampled with TRT's longitudinal
+    /// Gaussian and a uniform azimuth, its exact shape in the model.
     pub fn new(model: &'a Marschner, u: DVec3, wo: DVec3, sigma_a: [f64; 3], weight: [f64; 3]) -> LobeSampler<'a> {
         let frame = FiberFrame::new(u, wo);
         let eta = model.params.eta;
@@ -139,21 +143,26 @@ impl<'a> LobeSampler<'a> {
         let sin_t = frame.theta_o.sin() / eta;
         let cos_t = (1.0 - sin_t * sin_t).max(1e-6).sqrt();
         let wsum: f64 = weight.iter().sum::<f64>().max(1e-300);
-        let mut e = [0.0; 3];
+        let mut e = [0.0; 4];
         for c in 0..3 {
             let t = (-1.6 * sigma_a[c].max(0.0) / cos_t).exp();
             let wc = weight[c] / wsum;
             e[0] += wc * f0;
             e[1] += wc * (1.0 - f0).powi(2) * t;
             e[2] += wc * (1.0 - f0).powi(2) * f_int * t * t;
+            e[3] += wc * (1.0 - f0).powi(2) * f_int * f_int * t * t * t / (1.0 - f_int * t);
         }
-        let e = e.map(|v| v.max(LOBE_FLOOR));
+        let mut e = e.map(|v| v.max(LOBE_FLOOR));
+        if !model.has_residual() {
+            e[3] = 0.0;
+        }
         let s: f64 = e.iter().sum();
         LobeSampler { model, frame, probs: e.map(|v| v / s) }
     }
 
     fn lobe_mean_sd(&self, p: usize) -> (f64, f64) {
-        let lobe = crate::marschner::Lobe::ALL[p];
+        // The residual (p = 3) has TRT's M_p.
+        let lobe = crate::marschner::Lobe::ALL[p.min(2)];
         // M_p is a Gaussian of theta_h = (theta_i + theta_r)/2 about alpha_p with sd beta_p, so
         // in theta_i it is a Gaussian about 2 alpha_p - theta_r with sd 2 beta_p.
         (2.0 * self.model.lobe_shift(lobe) - self.frame.theta_o, 2.0 * self.model.lobe_width(lobe))
@@ -171,13 +180,19 @@ impl<'a> LobeSampler<'a> {
             0
         } else if pick < self.probs[0] + self.probs[1] {
             1
-        } else {
+        } else if pick < self.probs[0] + self.probs[1] + self.probs[2] || self.probs[3] <= 0.0 {
             2
+        } else {
+            3
         };
         let (mean, sd) = self.lobe_mean_sd(p);
         let theta_i = mean + sd * rng.normal();
         if theta_i.abs() > FRAC_PI_2 {
             return None;
+        }
+        if p == 3 {
+            let phi = PI * (2.0 * rng.uniform() - 1.0);
+            return Some(self.frame.direction(theta_i, phi));
         }
         let theta_d = 0.5 * (self.frame.theta_o - theta_i);
         let (a, b) = phi_coefficients(p as u32, self.model.params.eta, theta_d);
@@ -227,6 +242,11 @@ impl<'a> LobeSampler<'a> {
             }
             pdf += (1.0 - UNIFORM_SHARE) * self.probs[p] * pt * pphi / cos_i;
         }
+        if self.probs[3] > 0.0 {
+            let (mean, sd) = self.lobe_mean_sd(3);
+            let pt = normal_pdf(theta_i, mean, sd);
+            pdf += (1.0 - UNIFORM_SHARE) * self.probs[3] * pt / (2.0 * PI) / cos_i;
+        }
         pdf
     }
 }
@@ -239,7 +259,9 @@ pub fn radiance(scene: &RenderScene, settings: &RenderSettings, hit: &Hit, wo: D
     let mut hit = *hit;
     let mut wo = wo;
     for bounce in 0..settings.max_bounces {
-        let x = hit.axis_point;
+        // Rays leave from the surface point where the path entered this fibre (the far-field
+        // S already holds the fibre's own light paths; its tube is excluded below).
+        let x = hit.point;
         let u = hit.tangent;
         let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
         // Next-event estimation to the directional lights.

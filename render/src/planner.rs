@@ -505,7 +505,7 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
             let (o, d) = cam.ray(px, py);
             let hit = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None)?;
             let wo = -d;
-            let (x, u) = (hit.axis_point, hit.tangent);
+            let (x, u) = (hit.point, hit.tangent); // renderer (issue 3): light queries start at the surface point, as in integrator.rs
             let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
             let mut hp = HitParts::default();
             for light in &scene.lights {
@@ -672,7 +672,7 @@ pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<Lig
                     continue;
                 };
                 let wo = -d;
-                let (p, u) = (hit.axis_point, hit.tangent);
+                let (p, u) = (hit.point, hit.tangent); // renderer (issue 3): as integrator.rs
                 let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
                 for light in &scene.lights {
                     let wi = light.direction;

@@ -567,21 +567,26 @@ fn longitudinal_is_a_unit_density_in_theta_i() {
 }
 
 /// The energy scale d: in (0, 1]; exactly 1 (the paper's form untouched) over
-/// |theta| <= 80 deg for the default fibre, whose furnace stays below 1 there; below 1 near the
+/// theta in [-80, 20] deg for the default fibre, whose furnace stays below 1 there (with the
+/// residual lobe p >= 3 and k_G = 1 the paper's form exceeds 1 from ~24 deg on, by <= 4 %); below 1 near the
 /// axis, where the paper's form exceeds 1 (1.88 at -90 deg, 1.24 at +90 deg); finite and
 /// positive for unvalidated parameters. S itself: equal to the paper's form wherever d = 1.
 #[test]
 fn energy_scale_acts_only_where_the_furnace_exceeds_one() {
     let m = Marschner::new(FiberParams::default());
     let (sweeps, raw_max) = m.energy_table_stats();
-    assert!(raw_max > 1.8 && raw_max < 1.95, "raw albedo max {raw_max}");
+    // 1.88 at -90 deg without the residual lobe, 1.99 with it.
+    assert!(raw_max > 1.8 && raw_max < 2.05, "raw albedo max {raw_max}");
     assert!(sweeps < 100, "Sinkhorn sweeps {sweeps}");
     for k in 0..=1800 {
         let t = f64::to_radians(-90.0 + 0.1 * k as f64);
         let d = m.energy_scale(t);
         assert!(d > 0.0 && d <= 1.0, "d({t}) = {d}");
-        if t.abs() <= f64::to_radians(80.0) {
+        if t >= f64::to_radians(-80.0) && t <= f64::to_radians(20.0) {
             assert_eq!(d, 1.0, "d({}) = {d}", t.to_degrees());
+        }
+        if t > 0.0 && t <= f64::to_radians(80.0) {
+            assert!(d > 0.97, "d({}) = {d}", t.to_degrees());
         }
     }
     assert!(m.energy_scale(-FRAC_PI_2) < 0.6 && m.energy_scale(FRAC_PI_2) < 0.9);
@@ -589,8 +594,8 @@ fn energy_scale_acts_only_where_the_furnace_exceeds_one() {
     assert_eq!(m.energy_scale(-3.0), m.energy_scale(-FRAC_PI_2));
     assert!(m.energy_scale(f64::NAN).is_finite());
     // S equals the paper's form (M without d) in the core, bit for bit.
-    for ti in (-8..=8).map(|k| deg(10.0 * k as f64)) {
-        for tr in (-8..=8).map(|k| deg(10.0 * k as f64 + 1.0)) {
+    for ti in (-8..=2).map(|k| deg(10.0 * k as f64)) {
+        for tr in (-8..=1).map(|k| deg(10.0 * k as f64 + 1.0)) {
             for phi in [0.0, 0.7, 2.0, PI - 0.1] {
                 let a = FiberAngles {
                     theta_i: ti,
@@ -711,11 +716,15 @@ fn azimuthal_integrals_match_h_average_of_attenuation() {
 /// glint (k_G = 0.5) gives back about half of it, k_G = 1 about all of it.
 #[test]
 fn trt_energy_is_close_to_its_h_average() {
+    // The TRT lobe alone (the residual p >= 3 shares its slot by default: tested below).
     let with_k = |k: f64| {
-        Marschner::new(FiberParams {
-            glint_scale: k,
-            ..FiberParams::default()
-        })
+        Marschner::with_residual(
+            FiberParams {
+                glint_scale: k,
+                ..FiberParams::default()
+            },
+            false,
+        )
     };
     let energy = |m: &Marschner, td: f64| {
         let n = 40000;
@@ -1145,10 +1154,11 @@ fn r_highlight_moves_toward_the_root() {
         "highlight seen toward the root: {}",
         tr.to_degrees()
     );
-    // M itself peaks exactly at theta_h = alpha_p, for any split between theta_i and theta_r.
+    // M itself (the paper's Gaussian, before the energy scale d, which is < 1 from theta ~ 24
+    // deg on) peaks exactly at theta_h = alpha_p, for any split between theta_i and theta_r.
     for lobe in Lobe::ALL {
         let a = m.lobe_shift(lobe);
-        let at = |ti: f64| m.longitudinal(lobe, ti, 2.0 * a - ti, 0.0);
+        let at = |ti: f64| m.longitudinal_unscaled(lobe, ti, 2.0 * a - ti, 0.0);
         assert!((at(0.3) - at(-0.2)).abs() < 1e-12);
     }
     assert!(m.lobe_shift(Lobe::TT) > 0.0 && m.lobe_shift(Lobe::TRT) > 0.0);
@@ -1358,5 +1368,55 @@ fn fibre_radiance_falls_as_melanin_grows() {
         let s0 = m.eval_rgb(wi, wo, t, sigma_a_rho(0.0, 0.0));
         let s1 = m.eval_rgb(wi, wo, t, sigma_a_rho(0.5, 0.0));
         assert!(s1[0] < s0[0], "no effect of melanin at ({wi}, {wo})");
+    }
+}
+
+/// The residual lobe of the paths p >= 3 (marschner.rs, "Residual lobe"): non-negative and
+/// finite, uniform in phi (so symmetric in phi), reciprocal, falling with sigma_a, the TRT slot's
+/// difference between the models with and without it, and at sigma_a = 0 exactly the smooth
+/// fibre's energy of the orders p >= 3, 1/2 int (1-F) F^2 dh. With it (and k_G = 1) the white
+/// albedo of the default fibre is >= 0.96 at theta_r in [0, 60] deg (0.948 / 0.982 / 0.997 /
+/// 0.986 at 0 / 30 / 45 / 60 deg with k_G 0.5 and no residual, before).
+#[test]
+fn residual_lobe_properties() {
+    let on = Marschner::new(FiberParams::default());
+    let off = Marschner::with_residual(FiberParams::default(), false);
+    assert!(on.has_residual() && !off.has_residual());
+    for k in 0..=18 {
+        let td = deg(5.0 * k as f64 - 0.01 * (k == 18) as u8 as f64);
+        let smooth = smooth_orders(td)[3];
+        let n0 = on.azimuthal_residual(td, 0.0);
+        assert!(
+            (2.0 * PI * n0 - smooth).abs() < 1e-4 * smooth + 1e-9,
+            "theta_d {td}: 2 pi N_res {} vs smooth p >= 3 energy {smooth}",
+            2.0 * PI * n0
+        );
+        assert_eq!(off.azimuthal_residual(td, 0.0), 0.0);
+        let mut last = f64::INFINITY;
+        for sigma in [0.0, 0.1, 0.5, 2.0, 10.0, 80.0] {
+            let n = on.azimuthal_residual(td, sigma);
+            assert!(n.is_finite() && n >= 0.0 && n <= last, "theta_d {td} sigma {sigma}: {n} after {last}");
+            last = n;
+            for phi in [-3.0, -1.0, 0.0, 0.4, 2.5, PI - 1e-9] {
+                let d = on.azimuthal(Lobe::TRT, td, phi, sigma) - off.azimuthal(Lobe::TRT, td, phi, sigma);
+                assert!((d - n).abs() < 1e-12 * (1.0 + n), "theta_d {td} phi {phi} sigma {sigma}: slot difference {d} vs {n}");
+            }
+        }
+    }
+    for ti in (-8..=8).map(|k| deg(11.0 * k as f64)) {
+        for tr in (-8..=8).map(|k| deg(11.0 * k as f64 + 3.0)) {
+            let s = |ti: f64, tr: f64, phi: f64| on.residual(&FiberAngles { theta_i: ti, theta_r: tr, phi }, 0.4);
+            let a = s(ti, tr, 0.3);
+            assert!(a.is_finite() && a >= 0.0);
+            assert!((a - s(ti, tr, -0.3)).abs() <= 1e-12 * a && (a - s(ti, tr, 2.9)).abs() <= 1e-12 * a, "phi");
+            assert!((a - s(tr, ti, 0.3)).abs() <= 1e-12 * a, "reciprocity {ti} {tr}");
+            // The residual's share of the TRT slot of `lobes`.
+            let l = on.lobes(&FiberAngles { theta_i: ti, theta_r: tr, phi: 0.3 }, 0.4);
+            assert!(a <= l[2] * (1.0 + 1e-12), "residual {a} above the TRT slot {}", l[2]);
+        }
+    }
+    for tr in [0.0, 30.0, 45.0, 60.0] {
+        let a = furnace_direct(&on, deg(tr), 900, 240);
+        assert!(a >= 0.96 && a <= 1.002, "white albedo {a} at theta_r {tr} deg");
     }
 }
