@@ -92,12 +92,17 @@ const CROPS: [Crop; 4] = [
 ///   fibre model on our geometry (exit hits inside overlapping fibres x 0.88, unexplained x
 ///   0.81): 0.35-0.57 measured, bound 0.28.
 ///
+/// Since issue 3 (rays from the surface entry point, the residual lobe p >= 3) the measured ratios
+/// are light_blonde centre 0.43 / 0.48 / 0.58, medium_brown centre 0.82 / 0.86 / 0.87, ombre root
+/// 0.84 / 0.85 / 0.85, ombre tip 0.57 / 0.65 / 0.79 (before: 0.35-0.46, 0.60-0.63, 0.63,
+/// 0.44-0.57), and the lower bounds were raised to 0.36, 0.72, 0.72, 0.48.
+///
 /// What the bounds catch: an irradiance off by pi either way (light crop 0.11 or 1.1 x pi),
 /// sigma_a per diameter instead of radius (light crop 0.24, measured), a flipped t map (the
 /// ombre orderings below). What they do not catch: the cos(theta_i) factor (+-12% here); that
 /// one is checked by the Chiang reference tracer (same E x eval convention as Cycles, medium
 /// brown within 3% of Cycles) and analytically in the README.
-const ENVELOPE: [(f64, f64); 4] = [(0.28, 1.15), (0.45, 1.15), (0.45, 1.15), (0.28, 1.15)];
+const ENVELOPE: [(f64, f64); 4] = [(0.36, 1.15), (0.72, 1.15), (0.72, 1.15), (0.48, 1.15)];
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

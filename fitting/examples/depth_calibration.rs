@@ -1,13 +1,17 @@
-//! How `spec::DEFAULT_DEPTH` (0.75) was measured: for the camera samples that meet a fibre in a
+//! How `spec::DEFAULT_DEPTH` was measured: for the camera samples that meet a fibre in a
 //! strand-renderer scene, the number n of fibres crossed toward the (first) light, by shadow rays
+//! from the surface point the camera ray entered (as the renderer counts since issue 3's fix)
 //! through the scene's BVH, and the |tilt| of the fibres out of the image plane. Prints the
 //! distribution of n (0, 1, ..., 15+) and of |tilt| in 5-degree bins over a pixel rectangle.
 //!
 //! `cargo run --release -p melanin-fitting --example depth_calibration -- SCENE.json x,y,w,h`
-//! The generator's default swatch (seed 7) lit from (-0.3, 0.45, 0.84), 33.3 degrees off the
-//! view, rect 82,25,92,205 of a 256 x 256 view, gave P(n) = 0.57, 0.25, 0.10, 0.04, 0.02, ...
-//! (mean 0.75); data/swatch.json (light 31 degrees off the view) gives 0.59, 0.24, 0.10, ...
-//! (mean 0.72) and an rms tilt of 6.4 degrees.
+//! data/swatch.json (light 31 degrees off the view), rect 82,25,92,205: P(n) = 0.78, 0.146,
+//! 0.045, 0.018, 0.006, ... (mean 0.342), rms tilt 6.4 degrees; scaled by sin(33.3 deg) /
+//! sin(31 deg) to the reference light angle of `default_depth`: 0.365, so DEFAULT_DEPTH = 0.36.
+//! Before the fix (shadow rays from the fibre axis, which in this interpenetrating swatch often
+//! lies inside another strand) the same scene gave 0.59, 0.24, 0.10, ... (mean 0.72) and the
+//! generator's default swatch (seed 7, light 33.3 degrees off the view, rect 82,25,92,205 of a
+//! 256 x 256 view) 0.75, the value DEFAULT_DEPTH had.
 use melanin_render::scene::{Overrides, SceneFile};
 
 fn main() {

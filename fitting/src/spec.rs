@@ -118,8 +118,9 @@ pub struct ModelOptions {
 /// swatches and the strand generator, have an rms slope of about 6.6 degrees).
 pub const DEFAULT_TILT_SPREAD_DEG: f64 = 6.0;
 /// Depth of the hair volume in fibres to the light at a light 33.3 degrees off the view axis
-/// (see [`default_depth`]).
-pub const DEFAULT_DEPTH: f64 = 0.75;
+/// (see [`default_depth`]). 0.36 since the renderer counts from the surface entry point (issue 3;
+/// fitting/examples/depth_calibration.rs), 0.75 before.
+pub const DEFAULT_DEPTH: f64 = 0.36;
 
 impl Default for ModelOptions {
     fn default() -> Self {

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 /// | `eta`           | 1.55     | 1.55          | keratin (the paper's value)                      |
 /// | `alpha_r`       | -5 deg   | -10 .. -5 deg | the end of the range nearest to measured cuticle tilts of about 3 deg (R shift = 2 x tilt; pbrt and Chiang 2016 use 2 deg, d'Eon 2011 3 deg) |
 /// | `beta_r`        | 7.5 deg  | 5 .. 10 deg   | middle of the range                              |
-/// | `glint_scale`   | 1        | 0.5 .. 5      | the glint that gives back the TRT energy the caustic fade removes: with k_G = 1 TRT keeps about the smooth fibre's 1/2 int A dh (k_G = 0.5, the value before, kept about half). The energy normalisation of `marschner.rs` caps the white furnace at 1 either way (<= 1.0005 measured); k_G 0.5 -> 1 raised the swatch white furnace from 0.40 to 0.51 (path mode, with the residual lobe; docs/furnace.md) |
+/// | `glint_scale`   | 0.5      | 0.5 .. 5      | the lowest value of the range. The caustic fade removes most of the TRT lobe; k_G = 0.5 gives back about half of it, k_G = 1 about all of it. Measured in issue 3 (docs/furnace.md): with the energy normalisation k_G = 1 keeps the white furnace <= 1.0005 and raises the swatch furnace 0.40 -> 0.51 (path mode, with the residual lobe), but the fitter then misses black hair in tests/fit_renders.rs (rho_e 0.06 for 0.5, no dark-hair warning), so 0.5 stays the default until the fitter copes |
 /// | `caustic_width` | 15 deg   | 10 .. 25 deg  | inside the range                                 |
 /// | `caustic_fade`  | 0.3      | 0.2 .. 0.4    | middle of the range                              |
 /// | `caustic_limit` | 0.5      | 0.5           | the paper's value                                |
@@ -49,7 +49,7 @@ impl Default for FiberParams {
             eta: 1.55,
             alpha_r: (-5.0f64).to_radians(),
             beta_r: 7.5f64.to_radians(),
-            glint_scale: 1.0,
+            glint_scale: 0.5,
             caustic_width: 15.0f64.to_radians(),
             caustic_fade: 0.3,
             caustic_limit: 0.5,

@@ -1328,10 +1328,9 @@ mod tests {
         centre.set_table(d);
         assert!(centre.one_lo > centre.one_hi);
         let default = Marschner::new(FiberParams::default()).energy;
-        // With the residual lobe and k_G = 1 the paper's form exceeds 1 from theta ~ 24 deg on
-        // (its albedo there was 0.97 - 1.0 without them), so the default table is 1 on about
-        // [-85, 24] deg.
-        assert!(default.one_lo < -1.4 && default.one_hi > 0.35, "{} {}", default.one_lo, default.one_hi);
+        // With the residual lobe the paper's form exceeds 1 from theta ~ 49 deg on (its albedo
+        // there was 0.986 - 1.0 without it), so the default table is 1 on [-85, 48.6] deg.
+        assert!(default.one_lo < -1.4 && default.one_hi > 0.8, "{} {}", default.one_lo, default.one_hi);
         for e in [&default, &core.energy, &centre] {
             for k in 0..=20000 {
                 let t = -FRAC_PI_2 + PI * k as f64 / 20000.0;

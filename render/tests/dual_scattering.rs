@@ -546,8 +546,8 @@ fn backscatter_finite_everywhere() {
 }
 
 /// The longitudinal density used for f_back is the model's own normalisation of M_p (where the
-/// model's energy scale d is 1: theta in [-80, 24] deg for the default fibre with the residual
-/// lobe p >= 3 and k_G = 1; renderer, issue 3).
+/// model's energy scale d is 1: theta in [-85, 48] deg for the default fibre with the residual
+/// lobe p >= 3; renderer, issue 3).
 #[test]
 fn longitudinal_density_is_the_models() {
     let m = model();
@@ -839,7 +839,7 @@ fn reflected_energy_falls_as_eumelanin_grows() {
 /// What does not: below rho_e = 0.1 (near-white fibres, a_f -> 1) the paper's backscatter
 /// lobe is a single Gaussian whose mean Delta_b ~ 2 alpha_f / (1 - a_f^2) (20 - 33 deg at
 /// sigma_a = 0) falls fast as absorption starts, and on the far side of that lobe f_back rises
-/// faster than A_b falls: at grazing views on that side up to ~67% (45% with the paper's three lobes and k_G 0.5) of the radiance between
+/// faster than A_b falls: at grazing views on that side up to ~52% (45% with the paper's three lobes) of the radiance between
 /// rho_e = 0 and 0.02 (theta_i = 29 deg, theta_r = -73 deg, phi = 161 deg), 0.016 (1/sr)
 /// absolute at most. The physics is monotone (every path only loses light), the
 /// paper's lumped lobe is not; this test bounds the defect so that it cannot grow unnoticed.
@@ -894,13 +894,12 @@ fn reflected_radiance_falls_as_eumelanin_grows() {
         worst_light.0,
         worst_light.1
     );
-    // Relative rise 45 % with Marschner's three lobes and k_G 0.5, 52 % with the residual lobe
-    // p >= 3, 67 % with it and k_G 1 (renderer, issue 3: the defaults now); the absolute rise
-    // fell from 0.022 to 0.014 (1/sr). The residual and the stronger glint add light at
-    // sigma_a = 0 that absorption removes fastest (T^2, T^3), which moves the single-Gaussian
-    // backscatter lobe further as melanin starts.
+    // Relative rise 45 % with Marschner's three lobes, 52 % with the residual lobe p >= 3 (the
+    // default since issue 3; 67 % if k_G were 1, with the absolute rise falling to 0.014): the
+    // residual adds light at sigma_a = 0 that absorption removes fastest (T^3), which moves the
+    // single-Gaussian backscatter lobe further as melanin starts.
     assert!(
-        worst_white.0 < 0.7 && worst_white.1 < 0.025,
+        worst_white.0 < 0.55 && worst_white.1 < 0.025,
         "near-white rise {worst_white:?}"
     );
 }

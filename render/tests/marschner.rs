@@ -261,14 +261,14 @@ fn furnace_white_is_at_most_one_and_close_to_it() {
     md.push_str("# White furnace of the Marschner model (sigma_a = 0)\n\n");
     md.push_str(
         "albedo(theta_r) = integral over the sphere of wi of S cos(theta_i), default fibre \
-         (eta 1.55, alpha_R -5 deg, glint 0.5, caustic width 15 deg, fade 0.3, limit 0.5, round) \
-         unless stated, by `FURNACE_MD=/work/notes/furnace.md cargo test --release -p melanin-render \
+         (eta 1.55, alpha_R -5 deg, glint 0.5, caustic width 15 deg, residual lobe p >= 3, fade 0.3, limit 0.5, round) \
+         unless stated, by `FURNACE_MD=docs/furnace.md cargo test --release -p melanin-render \
          furnace -- --nocapture` (render/tests/marschner.rs; midpoint rule in s with \
          theta_i = -+(90 deg - s^2), 2 x 1500 points crowding toward the axis, times the phi integrals \
          of N on 450 theta_d nodes x 160 phi points; converged to < 2e-4 by doubling all three).\n\n",
     );
     md.push_str("## The model (with the energy normalisation)\n\n");
-    md.push_str("Total (R + TT + TRT) per beta_R; last columns: what a smooth fibre at theta_d = theta_r sends into R+TT+TRT and into the orders p >= 3 the model leaves out.\n\n");
+    md.push_str("Total (R + TT + TRT + the residual p >= 3) per beta_R; last columns: what a smooth fibre at theta_d = theta_r sends into R+TT+TRT and into the orders p >= 3 (the residual lobe).\n\n");
     md.push_str(&beta_header(&["smooth R+TT+TRT", "smooth p>=3"]));
     let mut worst = (0.0f64, 0.0, 0.0);
     for (i, &tr) in THETA_R_DEG.iter().enumerate() {
@@ -309,7 +309,7 @@ fn furnace_white_is_at_most_one_and_close_to_it() {
         worst.0, worst.1, worst.2
     ));
 
-    md.push_str("\nPer lobe (R / TT / TRT):\n\n| theta_r | beta 0.5 deg | beta 2.5 deg | beta 7.5 deg | beta 15 deg |\n|---|---|---|---|---|\n");
+    md.push_str("\nPer lobe (R / TT / TRT with the residual):\n\n| theta_r | beta 0.5 deg | beta 2.5 deg | beta 7.5 deg | beta 15 deg |\n|---|---|---|---|---|\n");
     for (i, &tr) in THETA_R_DEG.iter().enumerate() {
         md.push_str(&format!("| {tr} |"));
         for (j, &b) in BETA_DEG.iter().enumerate() {
@@ -426,13 +426,17 @@ const FURNACE_NOTE: &str = "
   The paper's unit-area Gaussian in theta_h has area 2 over theta_i (d theta_h = d theta_i / 2)
   and would double every number; the paper's own smooth-fibre limit delta(theta_i + theta_r)
   has unit area in theta_i, which is what we keep.
-* Orders p >= 3 (TRRT, ...) are not in the model: column `smooth p>=3`, the h-average of
-  (1-F) F^2 at theta_d = theta_r, 0.008 at normal incidence, 0.14 at 85 deg, 1 at 90 deg (where
-  F -> 1 and a smooth fibre's R takes everything; the rough lobes there are far from smooth).
+* Orders p >= 3 (TRRT, ...): since issue 3 the model has them as one residual lobe (marschner.rs,
+  \"Residual lobe\"; in the TRT column of the per-lobe table): column `smooth p>=3`, the h-average
+  of (1-F) F^2 at theta_d = theta_r, 0.008 at normal incidence, 0.14 at 85 deg, 1 at 90 deg
+  (where F -> 1 and a smooth fibre's R takes everything; the rough lobes there are far from
+  smooth). Before it, the model lost exactly that column.
 * TRT caustic. Below eta' = 2 + Delta eta' (theta_d < ~50 deg) the fade removes most of the TRT
-  lobe and the glint (k_G = 0.5) gives back about half: TRT holds 0.031 at theta_r = 0 against
-  the smooth fibre's 0.056 (k_G = 1 would restore it, but takes the paper's form to 1.059 at
-  theta_r = 60 deg for beta_R = 2.5 deg: more rows for the normalisation below to scale).
+  lobe and the glint gives it back: k_G = 0.5 (the default) about half (TRT 0.031 at theta_r = 0
+  against the smooth fibre's 0.056), k_G = 1 about all of it. k_G = 1 takes the paper's form
+  above 1 on more rows (from theta_r ~ 24 deg on for the default fibre, by up to 4 %), which the
+  normalisation below scales back to 1 (largest albedo 1.0005); why it is not the default: the
+  section on issue 3 below.
 * The factor 1/cos^2(theta_d) is exact only on the specular cone theta_i = -theta_r. Off it the
   furnace integrand carries r = cos^2(theta_i)/cos^2(theta_d) ~ 1 + 2 theta_h tan(theta_r)
   + O(theta_h^2) (at theta_r = 0, r = cos^2(theta_i)/cos^2(theta_i/2) ~ 1 - (3/4) theta_i^2):
@@ -481,7 +485,7 @@ The price of reciprocity: where a row is scaled down, S(theta_i, theta_r) = S(th
 also shrinks for its partner rows, the directions its light comes from. Near the axis those
 are themselves near the axis; but where the paper's form exceeds 1 inside the core (narrow
 lobes, alpha_R -10 deg, low eta: rows 30 - 75 deg) the partners are rows -45 to -75 deg, which
-lose up to the same absolute amount (last column above; 0 for the default fibre). No
+lose up to the same absolute amount (last column above). No
 reciprocal scaling can avoid that: the light that row 60 deg must give up comes from
 theta_i ~ -55 deg.
 
@@ -490,6 +494,46 @@ Dual scattering (render/src/dual_scattering.rs) integrates this S through
 cap of rows above 1 still triggers, but only on rows the normalisation holds at 1, and only by
 its quadrature error: the largest uncapped row is 1.0013 (theta -89 deg, beta_R 2.5 deg;
 1.0011 at 7.5 deg), against 1.88 before.
+
+## Issue 3: the residual lobe p >= 3, and k_G = 1 measured
+
+Default fibre (beta_R 7.5 deg), white albedo before (Marschner's three lobes, k_G 0.5) -> with
+the residual lobe (the default now) -> with the residual and k_G = 1 (measured, not the default):
+
+| theta_r | -80 | -60 | -30 | 0 | 30 | 60 | 80 |
+|---|---|---|---|---|---|---|---|
+| before | 0.718 | 0.764 | 0.885 | 0.942 | 0.974 | 0.985 | 0.881 |
+| + residual | 0.758 | 0.777 | 0.892 | 0.948 | 0.982 | 1.000 | 0.949 |
+| + k_G 1 | 0.753 | 0.772 | 0.902 | 0.968 | 1.000 | 1.000 | 0.953 |
+
+The largest albedo stays <= 1.0005 (the energy normalisation caps it). What is still missing is
+structural: the separable M_p N_p / cos^2(theta_d) form loses light off the specular cone and,
+with shifted lobes, on the side theta_r < 0 (0.75 - 0.9 at -80 .. -30 deg; Chiang's fibre keeps
+0.96 - 0.997). Per event that is 3 - 25 %.
+
+Swatch white furnace (many events): non-absorbing fibres of the Cycles light_blonde scene under
+uniform radiance 1, no sun, the 64 x 64 crop at 16 spp, red channel (`cargo test --release
+--test cycles_forward diagnose_swatch_furnace -- --ignored --nocapture`); rays from the surface
+entry point (issue 3's fix) in every row:
+
+| residual p >= 3 | k_G | path | dual | single |
+|---|---|---|---|---|
+| no | 0.5 | 0.358 | 0.420 | 0.034 |
+| yes (default) | 0.5 | 0.399 | 0.460 | 0.036 |
+| no | 1 | 0.462 | 0.566 | 0.046 |
+| yes | 1 | 0.511 | 0.616 | 0.048 |
+
+Before issue 3 (rays from the fibre axis, three lobes, k_G 0.5): path 0.40, dual 0.38. Chiang's
+fibre on the same geometry with the same entry-point rays: 0.89. An energy-conserving fibre
+gives 1. So with the defaults the path furnace is 0.40 as before, made of the origin fix x 0.9
+(rays that started at an axis inside another strand passed through it and escaped) and the
+residual x 1.11; k_G = 1 on top would give x 1.28 more (0.51). k_G = 1 is not the default: with
+it the fitter misses black hair in tests/fit_renders.rs (truth rho_e 0.5, rho_p 0.1: fit 0.056 /
+0.744 with std 1 and no dark-hair warning; with k_G 0.5 all six fits there pass), so raising it
+waits for the fitter (issue 4). Dual now reads 21 % above path in the furnace (it read 5 %
+below): its ambient visibility is calibrated from the surface points, and its forward-scattering
+transmittance d_f a_f^n grows with the fibre's energy; under a directional light the dual vs
+path tests (docs/render.md) are the measure of its accuracy.
 ";
 
 /// The furnace integrand assembled by hand above is the model's own S: integrate `eval`
@@ -567,8 +611,8 @@ fn longitudinal_is_a_unit_density_in_theta_i() {
 }
 
 /// The energy scale d: in (0, 1]; exactly 1 (the paper's form untouched) over
-/// theta in [-80, 20] deg for the default fibre, whose furnace stays below 1 there (with the
-/// residual lobe p >= 3 and k_G = 1 the paper's form exceeds 1 from ~24 deg on, by <= 4 %); below 1 near the
+/// theta in [-80, 45] deg for the default fibre, whose furnace stays below 1 there (with the
+/// residual lobe p >= 3 the paper's form exceeds 1 from ~49 deg on, by <= 2.5 %); below 1 near the
 /// axis, where the paper's form exceeds 1 (1.88 at -90 deg, 1.24 at +90 deg); finite and
 /// positive for unvalidated parameters. S itself: equal to the paper's form wherever d = 1.
 #[test]
@@ -582,7 +626,7 @@ fn energy_scale_acts_only_where_the_furnace_exceeds_one() {
         let t = f64::to_radians(-90.0 + 0.1 * k as f64);
         let d = m.energy_scale(t);
         assert!(d > 0.0 && d <= 1.0, "d({t}) = {d}");
-        if t >= f64::to_radians(-80.0) && t <= f64::to_radians(20.0) {
+        if t >= f64::to_radians(-80.0) && t <= f64::to_radians(45.0) {
             assert_eq!(d, 1.0, "d({}) = {d}", t.to_degrees());
         }
         if t > 0.0 && t <= f64::to_radians(80.0) {
@@ -594,8 +638,8 @@ fn energy_scale_acts_only_where_the_furnace_exceeds_one() {
     assert_eq!(m.energy_scale(-3.0), m.energy_scale(-FRAC_PI_2));
     assert!(m.energy_scale(f64::NAN).is_finite());
     // S equals the paper's form (M without d) in the core, bit for bit.
-    for ti in (-8..=2).map(|k| deg(10.0 * k as f64)) {
-        for tr in (-8..=1).map(|k| deg(10.0 * k as f64 + 1.0)) {
+    for ti in (-8..=4).map(|k| deg(10.0 * k as f64)) {
+        for tr in (-8..=3).map(|k| deg(10.0 * k as f64 + 1.0)) {
             for phi in [0.0, 0.7, 2.0, PI - 0.1] {
                 let a = FiberAngles {
                     theta_i: ti,
@@ -1374,9 +1418,9 @@ fn fibre_radiance_falls_as_melanin_grows() {
 /// The residual lobe of the paths p >= 3 (marschner.rs, "Residual lobe"): non-negative and
 /// finite, uniform in phi (so symmetric in phi), reciprocal, falling with sigma_a, the TRT slot's
 /// difference between the models with and without it, and at sigma_a = 0 exactly the smooth
-/// fibre's energy of the orders p >= 3, 1/2 int (1-F) F^2 dh. With it (and k_G = 1) the white
-/// albedo of the default fibre is >= 0.96 at theta_r in [0, 60] deg (0.948 / 0.982 / 0.997 /
-/// 0.986 at 0 / 30 / 45 / 60 deg with k_G 0.5 and no residual, before).
+/// fibre's energy of the orders p >= 3, 1/2 int (1-F) F^2 dh. With it the white albedo of the
+/// default fibre is >= 0.94 at theta_r in [0, 60] deg (measured 0.948 / 0.982 / 1.0 at 0 / 30 /
+/// 60 deg; 0.942 / 0.974 / 0.985 without it; 0.968 at 0 deg with k_G = 1 as well).
 #[test]
 fn residual_lobe_properties() {
     let on = Marschner::new(FiberParams::default());
@@ -1417,6 +1461,6 @@ fn residual_lobe_properties() {
     }
     for tr in [0.0, 30.0, 45.0, 60.0] {
         let a = furnace_direct(&on, deg(tr), 900, 240);
-        assert!(a >= 0.96 && a <= 1.002, "white albedo {a} at theta_r {tr} deg");
+        assert!(a >= 0.94 && a <= 1.002, "white albedo {a} at theta_r {tr} deg");
     }
 }
