@@ -102,7 +102,19 @@ impl Capsule {
     /// The interval [t_in, t_out] of ray parameters inside the capsule, or None.
     /// The capsule is the union of a finite cylinder and two end spheres; the union is convex,
     /// so the ray's intersection is one interval spanning the pieces' intervals.
+    #[inline]
     fn interval(&self, o: DVec3, dir: DVec3) -> Option<(f64, f64)> {
+        // Early out: the whole capsule lies within distance r of the segment's infinite axis
+        // line, so a ray line farther than r from that line misses it. One cross product
+        // rejects most of the BVH's candidate capsules before the three quadratics below.
+        let n = dir.cross(self.d);
+        let nn = n.length_squared();
+        if nn > 1e-24 * dir.length_squared() * self.d.length_squared() {
+            let m = (o - self.p0).dot(n);
+            if m * m > self.r * self.r * nn * (1.0 + 1e-12) {
+                return None;
+            }
+        }
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         let mut add = |iv: Option<(f64, f64)>| {

@@ -468,6 +468,39 @@ impl Section {
     }
 }
 
+thread_local! {
+    /// The last residual h-average per thread, keyed by (eta, theta_d, sigma_a of up to three
+    /// channels) bit patterns: N_res does not depend on phi, and the callers that sweep phi at
+    /// a fixed theta_d (the dual-scattering table build, the phi quadratures) would otherwise
+    /// repeat the same 16-point quadrature for every phi.
+    static RESIDUAL_CACHE: std::cell::Cell<([u64; 5], [f64; 3])> = const { std::cell::Cell::new(([u64::MAX; 5], [0.0; 3])) };
+}
+
+/// [`Section::residual_mean`] through the one-entry cache above (exactly the same values).
+#[inline]
+fn residual_mean_cached<const C: usize>(sec: &Section, theta_d: f64, sigma: &[f64; C]) -> [f64; C] {
+    if C > 3 {
+        return sec.residual_mean(sigma);
+    }
+    let mut key = [u64::MAX; 5];
+    key[0] = sec.eta.to_bits();
+    key[1] = theta_d.to_bits();
+    for (k, s) in key[2..].iter_mut().zip(sigma) {
+        *k = s.to_bits();
+    }
+    let (ck, cv) = RESIDUAL_CACHE.with(|c| c.get());
+    let mut out = [0.0; C];
+    if ck == key {
+        out.copy_from_slice(&cv[..C]);
+        return out;
+    }
+    out = sec.residual_mean(sigma);
+    let mut v = [0.0; 3];
+    v[..C].copy_from_slice(&out);
+    RESIDUAL_CACHE.with(|c| c.set((key, v)));
+    out
+}
+
 /// Cube root, for the Cardano branch: an exponent-thirds first guess (~5 bits) and three
 /// Halley steps (cubic convergence: 5 -> 15 -> 45 -> 53 bits). About 3x faster than
 /// `f64::cbrt` here, and the roots get a Newton polish on the cubic anyway.
@@ -1128,7 +1161,7 @@ impl Marschner {
                 acc
             };
             if self.residual {
-                let res = sec.residual_mean(&sigma);
+                let res = residual_mean_cached(&sec, theta_d, &sigma);
                 for (o, r) in out[2].iter_mut().zip(res) {
                     *o += r / TAU;
                 }
