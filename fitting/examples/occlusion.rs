@@ -33,6 +33,12 @@ fn main() {
             }
         }
     }
+    // From the surface point the camera ray entered, as the renderer counts (issue 3).
+    let count = |h: &melanin_render::bvh::Hit, l: glam::DVec3| {
+        let ex = sc.bvh.self_exclusion(h.strand, h.segment, h.point, l);
+        sc.bvh.count_crossings(h.point, l, 0.0, 1e9, Some(ex))
+    };
+    let mean_of = |l: glam::DVec3| hits.iter().map(|h| count(h, l) as f64).sum::<f64>() / hits.len().max(1) as f64;
     // Rows of the least-squares fit: (1, across slope, along slope) -> mean count.
     let mut rows: Vec<([f64; 3], f64)> = Vec::new();
     for (name, across) in [("across the strands (camera x)", true), ("along the strands (camera y)", false)] {
@@ -43,8 +49,7 @@ fn main() {
             let l = cam.right * dx + cam.up * dy + cam.back * p.cos();
             let (mut sum, mut zero) = (0.0, 0usize);
             for h in &hits {
-                let ex = sc.bvh.self_exclusion(h.strand, h.segment, h.axis_point, l);
-                let n = sc.bvh.count_crossings(h.axis_point, l, 1e-6, 1e9, Some(ex));
+                let n = count(h, l);
                 sum += n as f64;
                 zero += (n == 0) as usize;
             }
@@ -67,7 +72,25 @@ fn main() {
     }
     let m = nalgebra::Matrix3::from_fn(|i, j| ata[i][j]);
     let b = nalgebra::Vector3::from_row_slice(&atb);
-    match m.lu().solve(&b) {
+    let fit = m.lu().solve(&b);
+    if let Some(c) = &fit {
+        // Check of the additive form off the two axes: directions half-way between them.
+        println!("diagonal (azimuth 45 deg between across and along): measured vs the fitted law");
+        for pol in [30.0f64, 60.0, 75.0] {
+            let p = pol.to_radians();
+            let (dx, dy) = (p.sin() * 0.5f64.sqrt(), p.sin() * 0.5f64.sqrt());
+            let l = cam.right * dx + cam.up * dy + cam.back * p.cos();
+            let law = c[0] + (c[1] * dx + c[2] * dy) / p.cos();
+            println!("  {pol:4.0} deg: mean n {:6.2}, law {law:6.2}", mean_of(l));
+        }
+    }
+    // The scene's own (first) light, in the camera's axes (across = camera right for vertical strands).
+    if let Some(light) = sc.lights.first() {
+        let l = light.direction.normalize();
+        let (across, along, z) = (l.dot(cam.right), l.dot(cam.up), l.dot(cam.back));
+        println!("scene light: across {across:.3}, along {along:.3}, z {z:.3}: mean n {:.3}", mean_of(l));
+    }
+    match fit {
         Some(c) => println!(
             "mean n = {:.3} + {:.3} |d_across|/d_z + {:.3} |d_along|/d_z  (AMBIENT_DEPTH_OFFSET = {:.2}, AMBIENT_DEPTH_ALONG = {:.2})",
             c[0],

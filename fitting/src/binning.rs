@@ -208,6 +208,15 @@ pub fn observations(bins: &[BinSpec], tables: &Tables) -> Vec<Observation> {
         .collect()
 }
 
+/// Per observation (the order of [`observations`]): its light depth by the occlusion law
+/// (`surrogate::occlusion_depth` of its angle bins, pixel-weighted) over DEFAULT_DEPTH, the
+/// factor `Objective::set_depth_scales` takes.
+pub fn depth_scales(bins: &[BinSpec], tables: &Tables) -> Vec<f64> {
+    bins.iter()
+        .map(|b| b.angle_mix.iter().map(|&(a, w)| w * tables.light_depth[a]).sum::<f64>() / crate::spec::DEFAULT_DEPTH)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,11 +2,11 @@
 //!
 //! Stages (each timed, printed by `melanin fit --verbose`): region pixels, orientation and
 //! binning, tables of the surrogate, (light search,) optimisation, uncertainty, quality.
-use crate::binning::{needed_bins, observations, region_geometry, t_bins, BinSpec, RegionGeometry};
+use crate::binning::{depth_scales, needed_bins, observations, region_geometry, t_bins, BinSpec, RegionGeometry};
 use crate::objective::{knot_ts, ExposureModel, Layout, Objective, Physical, AMBIENT_PRIOR};
 use crate::photo::Photo;
 use crate::solver::{solve, solve_with, FitOptions};
-use crate::spec::{default_depth, region_pixels, Ambient, Depth, Exposure, FitSpec, Light, SpecError, Specular};
+use crate::spec::{region_pixels, DEFAULT_DEPTH, Ambient, Depth, Exposure, FitSpec, Light, SpecError, Specular};
 use crate::surrogate::{build_ambient, build_tables_with_ambient, depth_weights, PixelPhysics, SurrogateConfig, Tables};
 use crate::uncertainty::{gauss_newton, rho_std};
 use glam::DVec3;
@@ -73,6 +73,11 @@ pub struct FitState {
     pub geometry: Vec<RegionGeometry>,
     pub tables: Tables,
     pub physical: Physical,
+    /// Whether the light's depth follows the occlusion law per strand direction (`model.depth`
+    /// "auto" or "fit"; `physical.depth` is then its factor times DEFAULT_DEPTH), and the
+    /// pixel-weighted mean depth to the light over the fitted bins.
+    pub depth_law: bool,
+    pub mean_light_depth: f64,
     pub observations: Vec<ObservationReport>,
     /// The light direction used (camera space) and how it was known.
     pub light_dir: DVec3,
@@ -187,10 +192,14 @@ pub fn run_fit_with(
     let needed = needed_bins(&prep.bins, config.angle_bins);
     let ambient_tabs = build_ambient(physics, config);
     let fit_depth = spec.model.depth == Depth::Fit;
-    let depth_for = |d: DVec3| match spec.model.depth {
+    // The depth parameter: a given number for every strand direction, or the occlusion law's
+    // per-observation light depth (DEFAULT_DEPTH at the calibration direction) times a factor
+    // of 1 ("auto") or fitted ("fit").
+    let depth0 = match spec.model.depth {
         Depth::Fixed(v) => v,
-        Depth::Auto | Depth::Fit => default_depth(d),
+        Depth::Auto | Depth::Fit => DEFAULT_DEPTH,
     };
+    let depth_law = !matches!(spec.model.depth, Depth::Fixed(_));
     let (fit_ambient, ambient0) = match spec.model.ambient {
         Ambient::Fixed(a) => (false, a),
         Ambient::Fit => (true, AMBIENT_PRIOR.0),
@@ -237,7 +246,10 @@ pub fn run_fit_with(
                     eprintln!("light {d:.2?}: tables {:.3} s", tc.elapsed().as_secs_f64());
                 }
                 let obs = observations(&prep.bins, &tabs);
-                let obj = Objective::new(obs, &tabs, layout.clone(), exposure_model, depth_for(d), ambient0, specular0);
+                let mut obj = Objective::new(obs, &tabs, layout.clone(), exposure_model, depth0, ambient0, specular0);
+                if depth_law {
+                    obj.set_depth_scales(depth_scales(&prep.bins, &tabs));
+                }
                 let ts = Instant::now();
                 let sol = solve(&obj, &base_for(&obj), true);
                 if debug {
@@ -258,7 +270,10 @@ pub fn run_fit_with(
     stage("surrogate tables (light)", &mut t, &mut times);
 
     progress("optimise");
-    let obj = Objective::new(obs, &tables, layout.clone(), exposure_model, depth_for(light_dir), ambient0, specular0);
+    let mut obj = Objective::new(obs, &tables, layout.clone(), exposure_model, depth0, ambient0, specular0);
+    if depth_law {
+        obj.set_depth_scales(depth_scales(&prep.bins, &tables));
+    }
     let sol = solve_with(&obj, &base_for(&obj), false, opts);
     let ph = obj.physical(&sol.params);
     let random_starts: Vec<StartEnd> = sol
@@ -358,11 +373,12 @@ pub fn run_fit_with(
     };
     if exposure_model == ExposureModel::Auto {
         // Share of the predicted light that is the colourless R lobe, at its best bin.
-        let dw = obj.weights(&ph);
         let share = obj
             .obs
             .iter()
-            .map(|o| {
+            .enumerate()
+            .map(|(i, o)| {
+                let dw = obj.weights(&ph, i);
                 let s = obj.sigma_at(&ph, o.region, o.t);
                 let tot = obj.response(&o.light, o.r_lobe, &dw, &ph, s[1]);
                 if tot > 0.0 {
@@ -431,6 +447,7 @@ pub fn run_fit_with(
     let loss = unc.rss / unc.n_data.max(1) as f64;
     let white_balance = ph.exposure;
     let _ = white_balance;
+    let mean_light_depth = obj.mean_light_depth(&ph);
     Ok(FitState {
         spec: spec.clone(),
         width: photo.width,
@@ -438,6 +455,8 @@ pub fn run_fit_with(
         regions,
         geometry: prep.geometry,
         physical: ph,
+        depth_law,
+        mean_light_depth,
         observations: observations_rep,
         light_dir,
         light_source,
@@ -504,11 +523,14 @@ impl FitState {
     /// exposure, ambient and depth): (pixel index, linear RGB).
     pub fn predict_pixels(&self, r: usize) -> Vec<(u32, [f64; 3])> {
         let ph = &self.physical;
-        let dw = depth_weights(ph.depth, self.tables.config.layers);
         self.geometry[r]
             .pixels
             .iter()
             .map(|p| {
+                // The pixel's own light depth (its angle bin's, by the occlusion law, unless the
+                // spec gave one number).
+                let k = if self.depth_law { self.tables.light_depth[p.bin as usize] / DEFAULT_DEPTH } else { 1.0 };
+                let dw = depth_weights(ph.depth * k, self.tables.config.layers);
                 let t = p.t as f64;
                 let s = melanin_render::absorption::sigma_a_rho(
                     crate::objective::curve(&ph.rho_e[r], t),
@@ -556,7 +578,8 @@ mod tests {
         let bin = angle_bin(1.5 * std::f64::consts::PI, cfg.angle_bins);
         need[bin] = true;
         let tabs = build_tables(&ToyPhysics, light, &need, cfg);
-        let dw = depth_weights(1.0, cfg.layers);
+        // The fitter's own depth for this light and strand direction (round trip).
+        let dw = depth_weights(tabs.light_depth[bin], cfg.layers);
         let mut rgb = Vec::new();
         for y in 0..h {
             let t = (y as f64 + 0.5) / h as f64;

@@ -181,8 +181,12 @@ pub struct Objective<'a> {
     pub card_cos: f64,
     /// The ambient table (its per-direction occlusion integrated in, see surrogate.rs).
     pub ambient_tab: Table1D,
-    /// With the depth fixed: the weight of the directly lit layer (tables merged).
-    pub merged_lit: Option<f64>,
+    /// Per observation: its light depth per unit of the depth parameter (1 unless
+    /// [`Objective::set_depth_scales`] gave the occlusion law's values).
+    pub depth_scale: Vec<f64>,
+    /// With the depth fixed: per observation, the weight of the directly lit layer (tables
+    /// merged), and the per-layer tables before the merge (to merge again for new scales).
+    merged: Option<(Vec<f64>, Vec<Vec<Table1D>>)>,
     eps: f64,
 }
 
@@ -199,16 +203,9 @@ impl<'a> Objective<'a> {
         let maxo = obs.iter().flat_map(|o| o.mean).fold(0.0f64, f64::max);
         let eps = (1e-3 * maxo).max(1e-9);
         let card_cos = tables.light_dir.z.max(0.0);
-        let (mut obs, ambient_tab, mut merged_lit) = (obs, tables.ambient.clone(), None);
-        if layout.depth.is_none() {
-            let dw = depth_weights(depth_fixed, tables.config.layers);
-            let merge = |t: &[Table1D]| Table1D::combine(&tables.grid, dw.iter().copied().zip(t.iter()));
-            for o in &mut obs {
-                o.light = vec![merge(&o.light)];
-            }
-            merged_lit = Some(dw[0]);
-        }
-        Objective {
+        let (ambient_tab, depth_scale) = (tables.ambient.clone(), vec![1.0; obs.len()]);
+        let merged = layout.depth.is_none().then(|| (Vec::new(), obs.iter().map(|o| o.light.clone()).collect()));
+        let mut obj = Objective {
             obs,
             tables,
             layout,
@@ -218,8 +215,49 @@ impl<'a> Objective<'a> {
             specular_fixed,
             card_cos,
             ambient_tab,
-            merged_lit,
+            depth_scale,
+            merged,
             eps,
+        };
+        obj.merge_layers();
+        obj
+    }
+
+    /// Gives each observation its own light depth, `depth_scale[i]` times the depth parameter
+    /// (the occlusion law: the light crosses more fibres toward grazing directions across the
+    /// strands). Merges the layer tables again when the depth is fixed.
+    pub fn set_depth_scales(&mut self, scales: Vec<f64>) {
+        assert_eq!(scales.len(), self.obs.len(), "one depth scale per observation");
+        self.depth_scale = scales;
+        self.merge_layers();
+    }
+
+    /// With the depth fixed: one table per observation, its layers weighted by its own depth.
+    fn merge_layers(&mut self) {
+        let layers = self.tables.config.layers;
+        if let Some((lit, orig)) = &mut self.merged {
+            lit.clear();
+            for ((o, t), k) in self.obs.iter_mut().zip(orig.iter()).zip(&self.depth_scale) {
+                let dw = depth_weights(self.depth_fixed * k, layers);
+                o.light = vec![Table1D::combine(&self.tables.grid, dw.iter().copied().zip(t.iter()))];
+                lit.push(dw[0]);
+            }
+        }
+    }
+
+    /// Mean depth in fibres to the light of observation `i` for `ph`.
+    pub fn light_depth(&self, ph: &Physical, i: usize) -> f64 {
+        ph.depth * self.depth_scale[i]
+    }
+
+    /// Pixel-weighted mean depth to the light over all observations.
+    pub fn mean_light_depth(&self, ph: &Physical) -> f64 {
+        let n: f64 = self.obs.iter().map(|o| o.pixels as f64).sum();
+        let d: f64 = self.obs.iter().enumerate().map(|(i, o)| o.pixels as f64 * self.light_depth(ph, i)).sum();
+        if n > 0.0 {
+            d / n
+        } else {
+            ph.depth
         }
     }
 
@@ -302,14 +340,14 @@ impl<'a> Objective<'a> {
         v.max(0.0)
     }
 
-    /// Weights of the stored depth layers and the weight of the directly lit layer for `ph`.
-    /// With the depth fixed, the layers were merged into one table at construction (a fit
-    /// evaluates one table per channel instead of one per layer).
-    pub fn weights(&self, ph: &Physical) -> (Vec<f64>, f64) {
-        match self.merged_lit {
-            Some(lit) => (vec![1.0], lit),
+    /// Weights of the stored depth layers of observation `i` and the weight of its directly lit
+    /// layer for `ph`. With the depth fixed, the layers were merged into one table at
+    /// construction (a fit evaluates one table per channel instead of one per layer).
+    pub fn weights(&self, ph: &Physical, i: usize) -> (Vec<f64>, f64) {
+        match &self.merged {
+            Some((lit, _)) => (vec![1.0], lit[i]),
             None => {
-                let dw = depth_weights(ph.depth, self.tables.config.layers);
+                let dw = depth_weights(self.light_depth(ph, i), self.tables.config.layers);
                 let lit = dw[0];
                 (dw, lit)
             }
@@ -318,10 +356,11 @@ impl<'a> Objective<'a> {
 
     /// Predicted pixel means of every observation.
     pub fn predict(&self, ph: &Physical) -> Vec<[f64; 3]> {
-        let dw = self.weights(ph);
         self.obs
             .iter()
-            .map(|o| {
+            .enumerate()
+            .map(|(i, o)| {
+                let dw = self.weights(ph, i);
                 let s = self.sigma_at(ph, o.region, o.t);
                 [0, 1, 2].map(|c| ph.exposure[c] * self.response(&o.light, o.r_lobe, &dw, ph, s[c]))
             })

@@ -197,7 +197,7 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
         light: LightJson { direction: [r6(d.x), r6(d.y), r6(d.z)], source: state.light_source },
         ambient: r6(state.physical.ambient),
         ambient_fit: AmbientJson { source: state.ambient_source, log_std: r6(state.ambient_log_std) },
-        depth: r6(state.physical.depth),
+        depth: r6(state.mean_light_depth),
         loss: r6(state.loss),
         iterations: state.iterations,
         seconds: r6(state.seconds),

@@ -146,13 +146,13 @@ pub const RESTARTS: usize = 4;
 /// the knots. `pheo_boost` raises every rho_p start to at least that value (second start).
 pub fn inversion_start(obj: &Objective, base: &Physical, pheo_boost: f64) -> Physical {
     let l = &obj.layout;
-    let dw = obj.weights(base);
     let ts = knot_ts(l.knots);
     let mut ph = base.clone();
     for r in 0..l.regions {
         // Per observation of the region: (t, rho_e, rho_p).
         let mut est: Vec<(f64, f64, f64)> = Vec::new();
-        for o in obj.obs.iter().filter(|o| o.region == r) {
+        for (i, o) in obj.obs.iter().enumerate().filter(|(_, o)| o.region == r) {
+            let dw = obj.weights(base, i);
             let s = [0, 1, 2].map(|c| invert(|x| obj.response(&o.light, o.r_lobe, &dw, base, x), o.mean[c] / base.exposure[c]));
             let m = melanin_from_sigma_a(s).melanin;
             est.push((o.t, m.eumelanin.clamp(0.0, 1.0), m.pheomelanin.clamp(0.0, 1.0)));
@@ -316,10 +316,10 @@ fn random_start(obj: &Objective, bases: &[Physical], seed: u64, index: u64) -> P
 /// brightest bin be made at sigma_a = 0, up to the highest that still lets the darkest bin be
 /// made by the sigma_a-independent part (the R lobe), log-spaced.
 fn exposure_candidates(obj: &Objective, base: &Physical) -> Vec<Physical> {
-    let dw = obj.weights(base);
     let smax = crate::surrogate::SIGMA_MAX;
     let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
-    for o in &obj.obs {
+    for (i, o) in obj.obs.iter().enumerate() {
+        let dw = obj.weights(base, i);
         let f0 = obj.response(&o.light, o.r_lobe, &dw, base, 0.0);
         let finf = obj.response(&o.light, o.r_lobe, &dw, base, smax);
         for c in 0..3 {

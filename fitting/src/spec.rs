@@ -70,9 +70,12 @@ pub enum Exposure {
 /// Depth of the hair volume: the mean number of fibres between a visible point and the light.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Depth {
-    /// [`default_depth`] of the angle between the light and the view.
+    /// The occlusion law `surrogate::occlusion_depth` of the light's direction relative to
+    /// each strand direction (DEFAULT_DEPTH at the calibration direction).
     Auto,
+    /// The same number of fibres for every strand direction.
     Fixed(f64),
+    /// The law scaled by one fitted factor (its start and prior centre: 1).
     Fit,
 }
 
@@ -88,16 +91,6 @@ pub enum Specular {
 pub enum Ambient {
     Fixed(f64),
     Fit,
-}
-
-/// Default depth for a light at angle psi from the view axis: D = 0.75 sin(psi) / sin(33.3 deg).
-/// 0.75 is the mean crossing count to the light of the points a camera sees on a dense swatch
-/// lit at 33.3 degrees (measured by shadow rays on the strand generator's swatch: P(n) is close
-/// to geometric, 0.57, 0.25, 0.10, 0.04, ...); the sideways offset of the light path grows as
-/// sin(psi), and a light at the camera (flash) sees exactly the visible points (D = 0).
-pub fn default_depth(light_dir: DVec3) -> f64 {
-    let s = (1.0 - light_dir.normalize().z.clamp(-1.0, 1.0).powi(2)).sqrt();
-    DEFAULT_DEPTH * s / 33.3f64.to_radians().sin()
 }
 
 /// Options of the pixel model (key `model`, all optional).
@@ -117,10 +110,14 @@ pub struct ModelOptions {
 /// on a head or a swatch (depth waves of 0.1-0.35 mm amplitude over 5-12 mm, as in the Cycles
 /// swatches and the strand generator, have an rms slope of about 6.6 degrees).
 pub const DEFAULT_TILT_SPREAD_DEG: f64 = 6.0;
-/// Depth of the hair volume in fibres to the light at a light 33.3 degrees off the view axis
-/// (see [`default_depth`]). 0.36 since the renderer counts from the surface entry point (issue 3;
-/// fitting/examples/depth_calibration.rs), 0.75 before.
-pub const DEFAULT_DEPTH: f64 = 0.36;
+/// Depth of the hair volume: mean fibres between a visible point and the light at the
+/// calibration direction `surrogate::DEPTH_REFERENCE` (the light of data/swatch.json, 31.4 deg
+/// off the view), measured there by shadow rays from the surface point the camera ray entered:
+/// 0.343 (`cargo run --release -p melanin-fitting --example occlusion -- data/swatch.json
+/// 82,25,92,205`, line "scene light"; fitting/examples/depth_calibration.rs gives 0.342 on the
+/// same scene, with P(n) = 0.78, 0.146, 0.045, 0.018, ...). Other directions follow
+/// `surrogate::occlusion_depth`. 0.75 when the shadow rays started at the fibre axis.
+pub const DEFAULT_DEPTH: f64 = 0.34;
 
 impl Default for ModelOptions {
     fn default() -> Self {
@@ -772,10 +769,6 @@ mod tests {
             let e = mk(m).unwrap_err().0;
             assert!(e.contains(key), "{e} should name {key}");
         }
-        // A flash sees the visible points (D = 0); 33.3 degrees off axis gives the default.
-        assert!(default_depth(DVec3::Z).abs() < 1e-12);
-        let d = DVec3::new(33.3f64.to_radians().sin(), 0.0, 33.3f64.to_radians().cos());
-        assert!((default_depth(d) - DEFAULT_DEPTH).abs() < 1e-9);
     }
 
     #[test]

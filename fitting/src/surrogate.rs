@@ -20,7 +20,7 @@
 //! * an ambient term: a uniform environment of radiance W over the camera's half-space
 //!   (z > 0; behind the hair there is more hair or the head). Its response per unit W,
 //!   integral of shade(wi) over the half-space, is tabulated too, with the occlusion of each
-//!   ambient direction by the hair in front of the fibre ([`ambient_depth`]: few fibres toward
+//!   ambient direction by the hair in front of the fibre ([`occlusion_depth`]: few fibres toward
 //!   the camera, many toward grazing directions across the strands, few along them). For the
 //!   view along +z that integral does not depend on the in-plane angle of the strand (the
 //!   half-space is symmetric about z and the occlusion law is written in the strand's own
@@ -214,8 +214,11 @@ pub struct Tables {
     pub light: Vec<Option<Vec<Table1D>>>,
     /// Per angle bin: the R lobe alone (first layer), averaged over the tilt.
     pub r_lobe: Vec<f64>,
+    /// Per angle bin: the light's mean depth by the occlusion law, [`occlusion_depth`] at the
+    /// bin's strand angle (0 where not needed).
+    pub light_depth: Vec<f64>,
     /// Response to a uniform ambient radiance over the camera half-space, with each direction's
-    /// own occlusion ([`ambient_depth`]) integrated in (one table for all bins and depths).
+    /// own occlusion ([`occlusion_depth`]) integrated in (one table for all bins and depths).
     pub ambient: Table1D,
 }
 
@@ -242,30 +245,39 @@ fn eval_curve(physics: &dyn PixelPhysics, grid: &SigmaGrid, tr: &[[f64; 3]], wi:
     v
 }
 
-/// Mean number of fibres in front of a visible fibre point toward an ambient direction `d`
-/// (camera space, d.z > 0), for a strand along +x in the image plane:
-/// D(d) = DEFAULT_DEPTH (OFFSET + |d_y| / d_z + ALONG |d_x| / d_z) / g_ref,
-/// the count growing with the sideways offset of the path ACROSS the strands (|d_y| / d_z per
-/// unit depth) and barely ALONG them. g_ref is the bracket at the light the depth default was
-/// calibrated at (33.3 deg off the view, 0.357 across and 0.536 along), so the law equals the
-/// light's depth default there and follows it when DEFAULT_DEPTH is re-measured. OFFSET and
-/// ALONG were measured by shadow rays on the regress swatch (fitting/examples/occlusion.rs):
-/// mean counts 0.47 toward the camera, 0.95 / 1.94 / 3.93 / 10.9 at 30 / 60 / 75 / 85 deg
-/// across the strands and 0.48 / 0.54 / 0.67 / 1.44 along them, P(n) close to geometric in
-/// every direction; least squares: 0.426 + 0.915 across + 0.086 along.
-pub fn ambient_depth(d: DVec3) -> f64 {
-    let dz = d.z.max(0.02);
-    let g = |x: f64, y: f64, z: f64| AMBIENT_DEPTH_OFFSET + y.abs() / z + AMBIENT_DEPTH_ALONG * x.abs() / z;
-    crate::spec::DEFAULT_DEPTH * g(d.x, d.y, dz) / g(0.45, 0.3, 0.84)
+/// Mean number of fibres between a visible fibre point and a distant direction `d` (camera
+/// space, d.z > 0; the key light or an ambient direction), for a strand at in-plane camera angle
+/// `alpha` (radians from +x toward +y): the one occlusion law of the fitter,
+/// D(d) = DEFAULT_DEPTH g(d) / g(DEPTH_REFERENCE), g = OFFSET + |d_across| / d_z + ALONG |d_along| / d_z,
+/// the count growing with the sideways offset of the path ACROSS the strands (|d_across| / d_z
+/// per unit depth) and barely ALONG them. DEFAULT_DEPTH is the count measured at
+/// [`DEPTH_REFERENCE`], so the law equals it there. OFFSET and ALONG were measured by shadow
+/// rays from the surface point the camera ray entered (as the renderer counts since issue 3) on
+/// the calibration swatch data/swatch.json (fitting/examples/occlusion.rs, rect 82,25,92,205):
+/// mean counts 0 toward the camera, 0.31 / 0.58 / 0.89 / 1.41 / 2.95 / 8.44 at 15 / 30 / 45 / 60 /
+/// 75 / 85 deg across the strands and 0.02 / 0.04 / 0.08 / 0.14 / 0.28 / 0.91 along them, P(n)
+/// close to geometric in every direction; least squares 0.062 + 0.739 across + 0.071 along;
+/// half-way between the axes (azimuth 45 deg) the law is within 0.12 of the counts at 30-75 deg.
+pub fn occlusion_depth(d: DVec3, alpha: f64) -> f64 {
+    let d = d.normalize_or_zero();
+    let (c, s) = (alpha.cos(), alpha.sin());
+    let g = |along: f64, across: f64, z: f64| {
+        let z = z.max(0.02);
+        AMBIENT_DEPTH_OFFSET + across.abs() / z + AMBIENT_DEPTH_ALONG * along.abs() / z
+    };
+    let [ra, rc, rz] = DEPTH_REFERENCE;
+    crate::spec::DEFAULT_DEPTH * g(d.x * c + d.y * s, d.y * c - d.x * s, d.z) / g(ra, rc, rz)
 }
-/// Occluding fibres toward the camera in units of the across-strand slope (0.426 / 0.915):
-/// see [`ambient_depth`]. It comes from the renderer's shadow rays starting at the fibre axis
-/// (inside neighbouring strands of an interpenetrating swatch): re-measure it with
-/// examples/occlusion.rs when they start at the hit point.
-pub const AMBIENT_DEPTH_OFFSET: f64 = 0.47;
-/// Growth of the count along the strands relative to across them (0.086 / 0.915): see
-/// [`ambient_depth`].
-pub const AMBIENT_DEPTH_ALONG: f64 = 0.09;
+/// The direction [`crate::spec::DEFAULT_DEPTH`] was measured at, in the strand's axes (along,
+/// across, toward the camera): the light of the calibration swatch data/swatch.json
+/// ((0.3, 0.5, 1.0) in camera space, strands vertical), 31.4 deg off the view.
+pub const DEPTH_REFERENCE: [f64; 3] = [0.432, 0.259, 0.864];
+/// Occluding fibres toward the camera in units of the across-strand slope (0.062 / 0.739): see
+/// [`occlusion_depth`]. 0.47 when the renderer's shadow rays started at the fibre axis.
+pub const AMBIENT_DEPTH_OFFSET: f64 = 0.08;
+/// Growth of the count along the strands relative to across them (0.071 / 0.739): see
+/// [`occlusion_depth`].
+pub const AMBIENT_DEPTH_ALONG: f64 = 0.10;
 
 /// The ambient table: it does not depend on the light direction, so a search over light
 /// directions builds it once.
@@ -292,7 +304,7 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Tab
         .map(|&(j, d)| {
             let (w_dir, dw) = dirs[d];
             // P(n = j) of this direction's occlusion.
-            let pj = depth_weights(ambient_depth(w_dir), config.layers)[j];
+            let pj = depth_weights(occlusion_depth(w_dir, 0.0), config.layers)[j];
             let mut acc = vec![0.0; grid.n];
             if pj < 1e-4 {
                 return acc;
@@ -362,7 +374,8 @@ pub fn build_tables_with_ambient(
             tilts.iter().map(|&(tau, w)| w * sanitize(physics.shade_r(wi, wo, tangent(alpha, tau)))).sum()
         })
         .collect();
-    Tables { config, grid, light_dir: wi, light, r_lobe, ambient }
+    let light_depth = (0..config.angle_bins).map(|b| if needed[b] { occlusion_depth(wi, bin_centre(b, config.angle_bins)) } else { 0.0 }).collect();
+    Tables { config, grid, light_dir: wi, light, r_lobe, light_depth, ambient }
 }
 
 /// A non-finite or negative radiance from the physics would poison every fit that touches the
@@ -447,6 +460,55 @@ pub(crate) mod tests {
         let w = depth_weights(1.0, 8);
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12 && w[0] > w[1] && w[1] > w[2]);
         assert_eq!(depth_weights(0.0, 4), vec![1.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn occlusion_law_of_light_and_ambient() {
+        use crate::spec::DEFAULT_DEPTH;
+        // Camera-space direction at polar angle `pol` (deg) from the view, azimuth `az` (deg)
+        // from the strand of in-plane angle `alpha`.
+        let dir = |pol: f64, az: f64, alpha: f64| {
+            let (p, a) = (pol.to_radians(), (az.to_radians() + alpha));
+            DVec3::new(p.sin() * a.cos(), p.sin() * a.sin(), p.cos())
+        };
+        // The calibrated value at the calibration direction, whatever the strand's angle.
+        let [ra, rc, rz] = DEPTH_REFERENCE;
+        for alpha in [0.0, 1.0, -2.5, 0.5 * std::f64::consts::PI] {
+            let (c, s) = (f64::cos(alpha), f64::sin(alpha));
+            let d = DVec3::new(ra * c - rc * s, ra * s + rc * c, rz);
+            assert!((occlusion_depth(d, alpha) - DEFAULT_DEPTH).abs() < 1e-9, "alpha {alpha}");
+        }
+        // Toward the camera (a flash) almost nothing is in the way (measured 0; the law's offset,
+        // which keeps 15-30 deg right, leaves 0.06 fibres there).
+        assert!(occlusion_depth(DVec3::Z, 0.3) < 0.07);
+        for alpha in [0.0, 0.7, 1.5 * std::f64::consts::PI] {
+            let across = |pol: f64| occlusion_depth(dir(pol, 90.0, alpha), alpha);
+            let along = |pol: f64| occlusion_depth(dir(pol, 0.0, alpha), alpha);
+            // Grows toward grazing, fastest across the strands (measured 0.58 / 1.41 / 8.44 at
+            // 30 / 60 / 85 deg across vs 0.04 / 0.14 / 0.91 along, DEFAULT_DEPTH 0.34 at 31 deg).
+            let mut prev = (0.0, 0.0);
+            for pol in [30.0, 45.0, 60.0, 75.0, 85.0] {
+                let (a, l) = (across(pol), along(pol));
+                assert!(a > prev.0 && l > prev.1 && a > 3.0 * l, "{pol} deg: across {a}, along {l}");
+                prev = (a, l);
+            }
+            assert!((across(60.0) - 1.41).abs() < 0.2 && (across(85.0) - 8.44).abs() < 1.0, "{} {}", across(60.0), across(85.0));
+            assert!(along(60.0) < 0.3 && along(85.0) < 1.5);
+            // Symmetric: the two sides of the strand, root and tip.
+            assert!((across(50.0) - occlusion_depth(dir(50.0, -90.0, alpha), alpha)).abs() < 1e-12);
+            assert!((along(50.0) - occlusion_depth(dir(50.0, 180.0, alpha), alpha)).abs() < 1e-12);
+        }
+        // The key light's tables take the same law per angle bin: a light from above (along
+        // vertical strands) crosses fewer fibres than one from the side (across them).
+        let cfg = SurrogateConfig::default();
+        let mut need = vec![false; cfg.angle_bins];
+        let vertical = angle_bin(1.5 * std::f64::consts::PI, cfg.angle_bins);
+        need[vertical] = true;
+        let top = build_tables(&ToyPhysics, dir(40.0, 90.0, 0.0), &need, cfg);
+        let side = build_tables(&ToyPhysics, dir(40.0, 0.0, 0.0), &need, cfg);
+        let law = |t: &Tables| occlusion_depth(t.light_dir, bin_centre(vertical, cfg.angle_bins));
+        assert!((top.light_depth[vertical] - law(&top)).abs() < 1e-12 && (side.light_depth[vertical] - law(&side)).abs() < 1e-12);
+        assert!(side.light_depth[vertical] > 3.0 * top.light_depth[vertical], "{} {}", side.light_depth[vertical], top.light_depth[vertical]);
     }
 
     #[test]
