@@ -1,16 +1,18 @@
-//! How the ambient occlusion law of the fitter (`surrogate::ambient_depth`, constants
-//! AMBIENT_DEPTH_OFFSET and AMBIENT_DEPTH_ALONG) was measured: for the camera's first hits on
-//! the fibres inside a pixel rectangle, the number of fibres crossed by shadow rays toward
-//! directions at 0-85 degrees from the view axis, across the strands (camera x for vertical
-//! strands) and along them (camera y), through the scene's BVH, as the renderer counts them.
-//! Prints the mean count, P(n = 0) and the geometric P(0) = 1 / (1 + mean) of each direction,
-//! and the least-squares offset and slopes of mean = a + b |d_across| / d_z + c |d_along| / d_z.
+//! How the fitter's occlusion law (`surrogate::occlusion_depth`, constants AMBIENT_DEPTH_OFFSET,
+//! AMBIENT_DEPTH_ALONG and `spec::DEFAULT_DEPTH`; one law for the key light and the ambient) was
+//! measured: for the camera's first hits on the fibres inside a pixel rectangle, the number of
+//! fibres crossed by shadow rays from the surface point the camera ray entered (as the renderer
+//! counts since issue 3) toward directions at 0-85 degrees from the view axis, across the strands
+//! (camera x for vertical strands), along them (camera y) and half-way between, and toward the
+//! scene's own light, through the scene's BVH. Prints the mean count, P(n = 0) and the geometric
+//! P(0) = 1 / (1 + mean) of each direction, the least-squares offset and slopes of
+//! mean = a + b |d_across| / d_z + c |d_along| / d_z, and the law's value half-way.
 //!
 //! `cargo run --release -p melanin-fitting --example occlusion -- SCENE.json x,y,w,h`
-//! (the regress quick suite's q_blonde scene, `melanin regress --suite quick --keep DIR`, rect
-//! 83,27,89,206, gave 0.47 toward the camera, 0.95 / 1.94 / 3.93 / 10.9 at 30 / 60 / 75 / 85
-//! degrees across and 0.48 / 0.54 / 0.67 / 1.44 along: offset 0.47, across 0.87, along 0.05).
-//! Re-run it after a change of the renderer's shadow-ray origins and update the constants.
+//! data/swatch.json, rect 82,25,92,205: 0 toward the camera, 0.31 / 0.58 / 0.89 / 1.41 / 2.95 /
+//! 8.44 at 15-85 degrees across, 0.02 / 0.04 / 0.08 / 0.14 / 0.28 / 0.91 along; 0.062 + 0.739
+//! across + 0.071 along (OFFSET 0.08, ALONG 0.10); 0.343 at the scene's light (DEFAULT_DEPTH).
+//! Re-run it after a change of the renderer's shadow-ray origins and update the three constants.
 use melanin_render::scene::{Overrides, SceneFile};
 
 fn main() {
