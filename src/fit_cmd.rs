@@ -6,7 +6,7 @@ use melanin_fitting::fit::{run_fit, FitState};
 use melanin_fitting::photo::Photo;
 use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::spec::FitSpec;
-use melanin_fitting::surrogate::SurrogateConfig;
+use melanin_fitting::surrogate::{PixelPhysics, SurrogateConfig};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -72,6 +72,12 @@ pub struct Args {
     /// Print the time of each stage.
     #[arg(long)]
     verbose: bool,
+
+    /// Plan the fit, print the planner's decisions (regions with no usable pixel, knots outside
+    /// the observed t-range, the deep-layer cut for very dark hair: each with its bound and
+    /// saving) before fitting, and fit that plan. To stderr; --explain=stdout prints to stdout.
+    #[arg(long, value_name = "WHERE", num_args = 0..=1, require_equals = true, default_missing_value = "stderr", value_parser = ["stderr", "stdout"])]
+    explain: Option<String>,
 }
 
 fn is_spec(p: &Path) -> bool {
@@ -134,11 +140,16 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let physics = RenderPhysics::new(params);
     times.push(("fibre model (dual-scattering table)".into(), t.elapsed().as_secs_f64()));
 
+    let planned = bar.suspend(|| crate::plan_cmd::explain_fit(args.explain.as_deref(), &spec, &photo, &physics))?;
+    let (spec, physics): (&FitSpec, &dyn PixelPhysics) = planned.as_ref().map_or((&spec, &physics), |p| (p.spec(), p.physics()));
     let cpu0 = cpu_seconds();
-    let state: FitState = run_fit(&spec, &photo, &physics, SurrogateConfig::default(), &mut |stage| {
+    let mut state: FitState = run_fit(spec, &photo, physics, SurrogateConfig::default(), &mut |stage| {
         bar.set_message(stage.to_string())
     })
     .map_err(|e| CliError::usage(e.to_string()))?;
+    if let Some(p) = &planned {
+        p.finish(&mut state);
+    }
     let fit_seconds = state.seconds;
     let fit_cpu = cpu_seconds().zip(cpu0).map(|(a, b)| a - b);
 

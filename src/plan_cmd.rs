@@ -3,10 +3,12 @@
 
 use crate::cli_error::{write_stdout, CliError};
 use melanin_fitting::photo::Photo;
-use melanin_fitting::plan::{plan_fit, FitPlanOptions};
+use melanin_fitting::physics::RenderPhysics;
+use melanin_fitting::plan::{plan_fit, FitPlanOptions, PlannedFit};
 use melanin_fitting::spec::FitSpec;
 use melanin_render::planner::{self, Cull, PlanOptions};
 use melanin_render::scene::{Overrides, SceneFile};
+use std::io::Write;
 use std::path::PathBuf;
 
 /// Print the planner's decisions (--explain) for a scene file or a fit spec.
@@ -63,4 +65,17 @@ pub fn run(args: Args) -> Result<(), CliError> {
             args.input.display()
         )))
     }
+}
+
+/// `melanin fit --explain[=WHERE]`: plans the fit, prints the plan to stderr (or stdout) before
+/// the work and returns it for the fit to run (None without --explain).
+pub fn explain_fit<'a>(to: Option<&str>, spec: &FitSpec, photo: &Photo, physics: &'a RenderPhysics) -> Result<Option<PlannedFit<'a>>, CliError> {
+    let Some(to) = to else { return Ok(None) };
+    let p = PlannedFit::new(spec, photo, physics, &FitPlanOptions::default()).map_err(CliError::usage)?;
+    if to == "stdout" {
+        write_stdout(&p.plan.explain())?;
+    } else {
+        let _ = std::io::stderr().write_all(p.plan.explain().as_bytes());
+    }
+    Ok(Some(p))
 }

@@ -2,10 +2,11 @@
 //! lights) to a linear EXR or an sRGB PNG. All rendering is in `melanin_render`; this file
 //! parses arguments, shows progress and writes files.
 
-use crate::cli_error::CliError;
+use crate::cli_error::{write_stdout, CliError};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use melanin_render::image_io::{self, aov_path, FileKind, Image};
 use melanin_render::integrator::{self, Mode, RenderOutput};
+use melanin_render::planner::{self, PlanOptions};
 use melanin_render::scene::{FitMelanin, Overrides, SceneFile};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -18,6 +19,10 @@ use std::time::Instant;
 /// shadows), path (brute-force path tracing among the fibres: the slow reference). With --aov,
 /// OUT.region.png (region colours), OUT.t.exr (t along the strand, -1 off the hair) and
 /// OUT.coverage.exr (fraction of samples on hair) are written beside the image.
+///
+/// With --plan (or --explain, which prints its decisions first) the render goes through the
+/// planner: strands that can neither appear in the image nor shadow it are culled, and terms
+/// whose share of the hair's mean radiance is within --bound are not evaluated.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The scene file (see the README for its keys; examples in data/).
@@ -54,6 +59,23 @@ pub struct Args {
     /// Also write the AOVs OUT.region.png, OUT.t.exr and OUT.coverage.exr.
     #[arg(long)]
     aov: bool,
+
+    /// Render through the planner: skip what the scene does not need within --bound (strands
+    /// outside the view and its shadow volume; ambient, global multiple scattering or local
+    /// backscatter where their share is negligible).
+    #[arg(long)]
+    plan: bool,
+
+    /// The planner's bound (implies --plan): the skipped terms together may change the hair's
+    /// mean radiance by at most this fraction per channel.
+    #[arg(long, value_name = "FRACTION")]
+    bound: Option<f64>,
+
+    /// Print the planner's decisions (each skip or keep, why, the bound, the estimated saving)
+    /// before rendering, and render that plan (implies --plan). To stderr; --explain=stdout
+    /// prints to stdout.
+    #[arg(long, value_name = "WHERE", num_args = 0..=1, require_equals = true, default_missing_value = "stderr", value_parser = ["stderr", "stdout"])]
+    explain: Option<String>,
 }
 
 fn warn(m: &str) {
@@ -77,7 +99,26 @@ pub fn run(args: Args) -> Result<(), CliError> {
         height: args.height,
     };
     let t0 = Instant::now();
-    let (scene, settings, info) = scene_file.build(&overrides).map_err(|e| CliError::usage(e.to_string()))?;
+    let planning = args.plan || args.bound.is_some() || args.explain.is_some();
+    let (scene, settings, strands, segments, region_colours) = if planning {
+        if args.aov {
+            return Err(CliError::usage("--aov cannot be combined with --plan/--bound/--explain yet (the planner's scene build has no region colours); render the AOVs without the planner"));
+        }
+        let opts = PlanOptions { bound: args.bound.unwrap_or(planner::DEFAULT_BOUND), ..PlanOptions::default() };
+        let p = planner::build_planned(&scene_file, &overrides, &opts, true).map_err(|e| CliError::usage(e.to_string()))?;
+        match args.explain.as_deref() {
+            Some("stdout") => write_stdout(&p.plan.explain())?,
+            Some(_) => {
+                let _ = std::io::stderr().write_all(p.plan.explain().as_bytes());
+            }
+            None => {}
+        }
+        let b = p.built;
+        (b.scene, b.settings, b.strands, b.segments, Vec::new())
+    } else {
+        let (scene, settings, info) = scene_file.build(&overrides).map_err(|e| CliError::usage(e.to_string()))?;
+        (scene, settings, info.strands, info.segments, info.region_colours)
+    };
     let build_seconds = t0.elapsed().as_secs_f64();
 
     // The bar stays hidden for the first second so quick renders print nothing.
@@ -104,7 +145,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
 
     image_io::write_image(&args.output, &out.image).map_err(CliError::failure)?;
     if args.aov {
-        write_aovs(&args.output, &out, &info.region_colours)?;
+        write_aovs(&args.output, &out, &region_colours)?;
     }
     if !args.quiet {
         let s = &out.stats;
@@ -127,8 +168,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
             out.image.height,
             settings.spp,
             settings.mode.name(),
-            info.strands,
-            info.segments,
+            strands,
+            segments,
             build_seconds,
             s.setup_seconds,
             s.render_seconds,

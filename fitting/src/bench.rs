@@ -31,10 +31,10 @@
 use crate::fit::{run_fit, FitState};
 use crate::photo::Photo;
 use crate::physics::RenderPhysics;
-use crate::plan::{curve_at, plan_fit, CutPhysics, FitPlanOptions, DEEP_CUT};
+use crate::plan::{curve_at, FitPlanOptions, PlannedFit, DEEP_CUT};
 use crate::regress::{self, Case, ExposureKind, Format, Hair};
 use crate::spec::FitSpec;
-use crate::surrogate::{PixelPhysics, SurrogateConfig};
+use crate::surrogate::SurrogateConfig;
 use melanin_render::dual_scattering::TableResolution;
 use melanin_render::fiber::FiberParams;
 use melanin_render::integrator::{self, FibreCount, RenderOutput};
@@ -378,18 +378,10 @@ fn run_fit_setting(v: &FSet, repeats: usize) -> FitRun {
             match &v.plan {
                 None => Ok((run_fit(&spec, &photo, &physics, v.config, &mut |_| {}).map_err(|e| e.to_string())?, None)),
                 Some(o) => {
-                    let plan = plan_fit(&spec, &photo, o)?;
-                    let cut;
-                    let ph: &dyn PixelPhysics = match plan.deep_cut {
-                        Some(eps) => {
-                            cut = CutPhysics { inner: &physics, eps };
-                            &cut
-                        }
-                        None => &physics,
-                    };
-                    let mut st = run_fit(&plan.spec, &photo, ph, v.config, &mut |_| {}).map_err(|e| e.to_string())?;
-                    plan.map_back(&mut st);
-                    Ok((st, Some(plan.explain())))
+                    let planned = PlannedFit::new(&spec, &photo, &physics, o)?;
+                    let mut st = run_fit(planned.spec(), &photo, planned.physics(), v.config, &mut |_| {}).map_err(|e| e.to_string())?;
+                    planned.finish(&mut st);
+                    Ok((st, Some(planned.plan.explain())))
                 }
             }
         })();

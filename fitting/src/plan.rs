@@ -170,33 +170,74 @@ impl FitPlan {
         }
     }
 
-    /// The decisions in words (`--explain`).
+    /// The decisions in words (`--explain`): each skip or keep, why, the error bound it stays
+    /// within and the estimated saving. [`PlannedFit`] runs exactly this plan.
     pub fn explain(&self) -> String {
         let mut s = String::from("fit plan:\n");
         for (n, why) in &self.dropped {
-            s += &format!("  skip region \"{n}\": {why} (the fit would stop with an error)\n");
+            s += &format!(
+                "  skip region \"{n}\": {why}; error bound 0 for the other regions (each region's melanin is fitted from its own pixels); saving: the fit runs instead of stopping with an error\n"
+            );
         }
         for (r, reg) in self.spec.regions.iter().enumerate() {
             let (a, b) = self.observed[r];
             let u = self.unidentifiable[r];
             if self.t_map[r] != (0.0, 1.0) {
                 s += &format!(
-                    "  region \"{}\": observed t in [{a:.2}, {b:.2}]: {u} of {} knots lie outside it; its {} knots now span the observed range (root and tip moved)\n",
+                    "  skip knots outside the observed t-range of region \"{}\": observed t in [{a:.2}, {b:.2}], {u} of {} knots lie beyond half a knot spacing of it; its {} knots now span the observed range (root and tip moved, knots mapped back to the strand's t in the result); error bound: none on the observed range (the photo does not constrain the curve beyond it, where the result holds the end values)\n",
                     reg.name, self.knots_before, self.knots
                 );
             } else {
-                s += &format!("  region \"{}\": observed t in [{a:.2}, {b:.2}]: all {} knots identifiable\n", reg.name, self.knots_before);
+                s += &format!("  keep all {} knots of region \"{}\": observed t in [{a:.2}, {b:.2}], every knot identifiable\n", self.knots_before, reg.name);
             }
         }
         if self.knots != self.knots_before {
-            s += &format!("  knots per curve {} -> {} (every region is partial)\n", self.knots_before, self.knots);
+            s += &format!(
+                "  knots per curve {} -> {} (every region is partial): {} fewer parameters per curve for the solver and the uncertainty\n",
+                self.knots_before,
+                self.knots,
+                self.knots_before - self.knots
+            );
         }
         if let Some(e) = self.deep_cut {
             s += &format!(
-                "  surrogate: deep layers (n >= 1 fibres to the light) left at 0 where d_f a_f^n < {e:.0e} in every channel (global multiple scattering of very dark hair)\n"
+                "  skip global multiple scattering of very dark hair in the surrogate: deep layers (n >= 1 fibres toward the light) left at 0 where d_f a_f^n < {e:.0e} in every channel; error bound: such an entry is below {e:.0e} of the largest spread lobe (a lit layer's R lobe is 0.05 to 0.5 per sr); est. saving: within the timing noise (melanin bench)\n"
             );
         }
         s
+    }
+}
+
+/// A fit run through its plan (`melanin fit --explain`, `melanin bench`): the plan's spec and
+/// physics for `run_fit`, and [`PlannedFit::finish`] to return the result to the original
+/// strand t. Whatever [`FitPlan::explain`] prints is what this runs.
+pub struct PlannedFit<'a> {
+    pub plan: FitPlan,
+    inner: &'a RenderPhysics,
+    cut: Option<CutPhysics<'a>>,
+}
+
+impl<'a> PlannedFit<'a> {
+    /// Plans the fit of `spec` to `photo` (see [`plan_fit`]).
+    pub fn new(spec: &FitSpec, photo: &Photo, physics: &'a RenderPhysics, opts: &FitPlanOptions) -> Result<PlannedFit<'a>, String> {
+        let plan = plan_fit(spec, photo, opts)?;
+        let cut = plan.deep_cut.map(|eps| CutPhysics { inner: physics, eps });
+        Ok(PlannedFit { plan, inner: physics, cut })
+    }
+    /// The spec to fit.
+    pub fn spec(&self) -> &FitSpec {
+        &self.plan.spec
+    }
+    /// The physics to fit with (the deep-layer cut when planned).
+    pub fn physics(&self) -> &dyn PixelPhysics {
+        match &self.cut {
+            Some(c) => c,
+            None => self.inner,
+        }
+    }
+    /// Maps the fitted knots back to the original strand t.
+    pub fn finish(&self, state: &mut FitState) {
+        self.plan.map_back(state);
     }
 }
 

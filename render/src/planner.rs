@@ -16,9 +16,12 @@
 //!   light (direct R, TT, TRT; global multiple scattering; local backscatter) and the ambient
 //!   environment's largest possible share (unoccluded: a_b + a_f + 4 d_b A_b times its
 //!   radiance) is added. A part is skipped when its share of the hair's mean radiance is at most
-//!   the bound in every channel and its share at the 95th percentile of probe hits is at most
-//!   [`P95_FACTOR`] times the bound; parts are taken cheapest-to-keep last, and the shares of
-//!   everything skipped must add up to at most the bound (one budget for the whole plan).
+//!   the bound in every channel and, at the 95th percentile of probe hits, the part is at most
+//!   [`P95_FACTOR`] times the bound of the mean hair radiance (so no sizeable area of the image
+//!   changes by much more than the bound); the shares of everything skipped must add up to at
+//!   most the bound (one budget for the whole plan). Only parts the renderer can switch off
+//!   ([`Term::applicable`]) are ever skipped: the plan is exactly what a render applying it
+//!   runs.
 //!
 //! The bound is relative radiance (default 1%: the skipped parts change the mean hair colour by
 //! at most 1% per channel). `melanin bench` measures every skip's real time saving and the
@@ -30,7 +33,10 @@
 //! rays still count crossings), local backscatter off (`DualScattering::d_b = 0`), and culling
 //! ([`build_planned`], which builds the scene from the culled strands). Skipping the direct TT
 //! or TRT lobe needs a lobe mask in the integrator that does not exist yet: the plan reports
-//! the decision, and `apply` leaves those lobes on.
+//! such a lobe as negligible ([`TermDecision::negligible`]) but keeps it.
+//!
+//! `melanin render --plan` / `--explain` and `melanin bench` render `build_planned(.., true)`:
+//! the scene the plan describes, never a separate dry computation.
 use crate::bvh::{Bvh, FiberGeometry};
 use crate::camera::{Camera, Projection};
 use crate::dual_scattering::{DualScattering, TableResolution};
@@ -44,7 +50,8 @@ use glam::DVec3;
 
 /// Default bound: the skipped parts change the hair's mean radiance by at most 1% per channel.
 pub const DEFAULT_BOUND: f64 = 0.01;
-/// A skipped part may reach this many times the bound at the 95th percentile of probe hits.
+/// At the 95th percentile of probe hits a skipped part may reach this many times the bound of
+/// the mean hair radiance.
 pub const P95_FACTOR: f64 = 3.0;
 /// Probe grid side (rays per image axis).
 pub const DEFAULT_PROBE: usize = 48;
@@ -138,10 +145,18 @@ impl Term {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TermDecision {
     pub term: Term,
+    /// Skipped by the plan (and so not evaluated by the render that applies it: only terms the
+    /// renderer can switch off, [`Term::applicable`], are ever skipped).
     pub skip: bool,
+    /// Within the bound on its own (share and p95), whether or not the plan skips it.
+    pub negligible: bool,
+    /// Estimated saving of skipping it, as a fraction of the render's wall time
+    /// ([`estimated_saving`]; 0 where it cannot be applied).
+    pub saving: f64,
     /// Share of the hair's mean radiance per channel (probe estimate; ambient: upper bound).
     pub share: [f64; 3],
-    /// Share at the 95th percentile of probe hits (largest channel).
+    /// The part at the 95th percentile of probe hits, relative to the mean hair radiance
+    /// (largest channel).
     pub share_p95: f64,
     pub reason: String,
 }
@@ -158,6 +173,13 @@ pub struct Culling {
     pub reason: String,
 }
 
+impl Culling {
+    /// Fraction of the strands culled.
+    pub fn fraction(&self) -> f64 {
+        self.culled as f64 / (self.kept + self.culled).max(1) as f64
+    }
+}
+
 /// A render plan.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderPlan {
@@ -168,6 +190,9 @@ pub struct RenderPlan {
     pub culling: Option<Culling>,
     /// Sum of the shares of the skipped terms (largest channel).
     pub skipped_share: f64,
+    /// Estimated saving of the term skips, as a fraction of the render's wall time (culling's
+    /// is [`Culling::fraction`] of the scene build and some of the traversal).
+    pub estimated_saving: f64,
     pub notes: Vec<String>,
 }
 
@@ -192,39 +217,116 @@ impl RenderPlan {
         not
     }
 
-    /// The decisions in words (`--explain`).
+    /// The decisions in words (`--explain`): each skip or keep with its reason, the bound it
+    /// stays within and the estimated saving. The render that applies the plan
+    /// ([`build_planned`] with `apply`) makes exactly the skips listed as "skip".
     pub fn explain(&self) -> String {
+        let b = 100.0 * self.bound;
         let mut s = format!(
-            "plan (bound: skipped parts change the mean hair radiance by <= {:.1}% per channel, <= {:.1}% at the 95th percentile of pixels)\n",
-            100.0 * self.bound,
-            100.0 * self.bound * P95_FACTOR
+            "plan (bound: the skipped parts together change the hair's mean radiance by <= {b:.1}% per channel, and each changes 95% of the probe hits by <= {:.1}% of the mean)\n",
+            b * P95_FACTOR
         );
         if let Some(c) = &self.culling {
-            s += &format!("  {} strands: {}\n", if c.culled > 0 { "cull" } else { "keep" }, c.reason);
+            let verb = if c.culled > 0 { "skip" } else { "keep" };
+            s += &format!("  {verb} strands outside the view: {}", c.reason);
+            if c.culled > 0 {
+                s += &format!(
+                    "; error bound 0 (a culled strand neither appears in the image nor shadows it); est. saving: {:.0}% of the scene build (BVH, strand preparation) and of the shadow-ray traversal",
+                    100.0 * c.fraction()
+                );
+            }
+            s += "\n";
             for r in &c.empty_regions {
                 s += &format!("  skip region \"{r}\": no strand in view (no pixels)\n");
             }
         }
-        s += &format!("  probe: {} rays, {} on hair\n", self.probe_rays, self.probe_hits);
+        s += &format!("  probe: {} camera rays, {} on hair\n", self.probe_rays, self.probe_hits);
         for d in &self.terms {
+            let saving = if d.skip {
+                format!("; est. saving {:.0}% of the render time", 100.0 * d.saving)
+            } else if d.negligible && d.saving > 0.0 {
+                format!(" (skipping would save ~{:.0}%)", 100.0 * d.saving)
+            } else {
+                String::new()
+            };
             s += &format!(
-                "  {} {:<27} share of mean radiance ({:.2}%, {:.2}%, {:.2}%), p95 {:.2}%: {}{}\n",
+                "  {} {:<27} share of mean radiance ({:.2}%, {:.2}%, {:.2}%) vs bound {b:.1}%, p95 {:.2}% vs {:.1}%: {}{saving}\n",
                 if d.skip { "skip" } else { "keep" },
                 d.term.name(),
                 100.0 * d.share[0],
                 100.0 * d.share[1],
                 100.0 * d.share[2],
                 100.0 * d.share_p95,
+                b * P95_FACTOR,
                 d.reason,
-                if d.skip && !d.term.applicable() { " [not applied: the integrator has no lobe switch yet]" } else { "" }
             );
         }
-        s += &format!("  skipped in total: {:.2}% of the mean radiance (largest channel)\n", 100.0 * self.skipped_share);
+        s += &format!(
+            "  skipped terms in total: {:.2}% of the mean radiance (largest channel; bound {b:.1}%); estimated saving {:.0}% of the render time\n",
+            100.0 * self.skipped_share,
+            100.0 * self.estimated_saving
+        );
         for n in &self.notes {
             s += &format!("  note: {n}\n");
         }
         s
     }
+
+    /// The plan as JSON (for `--explain` consumers and the bench report).
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "bound": self.bound,
+            "p95_factor": P95_FACTOR,
+            "probe_rays": self.probe_rays,
+            "probe_hits": self.probe_hits,
+            "terms": self.terms.iter().map(|d| serde_json::json!({
+                "term": d.term.key(), "skip": d.skip, "negligible": d.negligible, "share": d.share,
+                "share_p95": d.share_p95, "estimated_saving": d.saving, "reason": d.reason,
+            })).collect::<Vec<_>>(),
+            "culling": self.culling.as_ref().map(|c| serde_json::json!({
+                "kept": c.kept, "culled": c.culled, "empty_regions": c.empty_regions, "reason": c.reason,
+            })),
+            "skipped_share": self.skipped_share,
+            "estimated_saving": self.estimated_saving,
+            "notes": self.notes,
+        })
+    }
+}
+
+/// Cost model of the planner's estimated savings: the work per camera hit on the hair, in units
+/// of one light's (an exact shadow ray through the BVH and the dual-scattering shading).
+/// Measured with `melanin bench --quick` (docs/regress.md says how to re-measure): switching
+/// the ambient environment off (16 directions from the density grids) saved 47-49% of the
+/// render time on the front and dark swatches, so one grid direction costs
+/// [`AMBIENT_DIR_COST`] = 0.06 of a light (a direction traced exactly, [`FibreCount::Rays`],
+/// about 1). Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved
+/// nothing measurable (-1% to -10%, within the timing noise): their parts of the shading are a
+/// few table reads, and the shadow ray that counts fibres is traced either way (an any-hit ray
+/// for d_f = 0 would change that; it does not exist yet), so their cost is 0 and the planner
+/// keeps them even where they are negligible.
+pub const AMBIENT_DIR_COST: f64 = 0.06;
+pub const GLOBAL_COST: f64 = 0.0;
+pub const BACKSCATTER_COST: f64 = 0.0;
+
+/// Estimated saving of skipping `term`, as a fraction of the render's wall time (cost model
+/// above).
+pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettings) -> f64 {
+    use crate::integrator::FibreCount;
+    let lights = scene.lights.len() as f64;
+    let has_ambient = scene.ambient.iter().any(|&v| v > 0.0);
+    let per_dir = if settings.ambient_count == FibreCount::Rays { 1.0 } else { AMBIENT_DIR_COST };
+    let ambient = if has_ambient { settings.ambient_directions as f64 * per_dir } else { 0.0 };
+    let total = lights + ambient;
+    if total <= 0.0 {
+        return 0.0;
+    }
+    let part = match term {
+        Term::Ambient => ambient,
+        Term::Global => lights * GLOBAL_COST,
+        Term::Backscatter => lights * BACKSCATTER_COST,
+        Term::DirectTT | Term::DirectTRT => 0.0,
+    };
+    part / total
 }
 
 /// Whether continuous pixel position (x, y) lies in the image expanded by `m` pixels.
@@ -536,24 +638,30 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
         .collect()
 }
 
-/// Share statistics of one part: (share of the summed radiance per channel, 95th percentile of
-/// the per-hit share over the largest channel).
+/// Share statistics of one part: (share of the summed radiance per channel, 95th percentile
+/// over the probe hits of the part at a hit relative to the mean radiance of all hits, largest
+/// channel). The second is relative to the mean, not to the hit's own radiance: a part that is
+/// all of a nearly black hit's radiance (global scattering in a deep shadow) changes that
+/// pixel by little in absolute terms, and is judged by what it changes on the image.
 fn shares(parts: &[HitParts], f: impl Fn(&HitParts) -> [f64; 3], denom: impl Fn(&HitParts) -> [f64; 3]) -> ([f64; 3], f64) {
     let mut num = [0.0; 3];
     let mut den = [0.0; 3];
-    let mut per_hit: Vec<f64> = Vec::with_capacity(parts.len());
     for p in parts {
         let (a, b) = (f(p), denom(p));
-        let mut m: f64 = 0.0;
         for c in 0..3 {
             num[c] += a[c];
             den[c] += b[c];
-            if b[c] > 0.0 {
-                m = m.max(a[c] / b[c]);
-            }
         }
-        per_hit.push(m);
     }
+    let n = parts.len().max(1) as f64;
+    let mean = den.map(|d| d / n);
+    let mut per_hit: Vec<f64> = parts
+        .iter()
+        .map(|p| {
+            let a = f(p);
+            (0..3).filter(|&c| mean[c] > 0.0).map(|c| a[c] / mean[c]).fold(0.0, f64::max)
+        })
+        .collect();
     let share = [0, 1, 2].map(|c| if den[c] > 0.0 { num[c] / den[c] } else { 0.0 });
     per_hit.sort_by(|a, b| a.total_cmp(b));
     let p95 = if per_hit.is_empty() { 0.0 } else { per_hit[((per_hit.len() as f64 * 0.95) as usize).min(per_hit.len() - 1)] };
@@ -570,6 +678,7 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
         terms: Vec::new(),
         culling: None,
         skipped_share: 0.0,
+        estimated_saving: 0.0,
         notes: Vec::new(),
     };
     if settings.mode == Mode::Path {
@@ -601,20 +710,29 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
             Term::Backscatter => single_mode || scene.shading.d_b == 0.0,
             _ => false,
         };
+        let negligible = top <= opts.bound && p95 <= P95_FACTOR * opts.bound;
+        let saving = if term.applicable() && !off_already { estimated_saving(term, scene, settings) } else { 0.0 };
         let (skip, reason) = if off_already {
             (false, "already off in this scene or mode".to_string())
-        } else if top <= budget && p95 <= P95_FACTOR * opts.bound {
+        } else if negligible && !term.applicable() {
+            // Never a skip the render would not make: the plan is what runs.
+            (false, format!("{} within the bound, but kept: the integrator has no switch for single lobes", why(term, scene)))
+        } else if negligible && saving <= 0.0 {
+            // An error for no gain: the shadow ray that counts fibres is traced either way.
+            (false, format!("{} within the bound, but kept: skipping it saves no measurable time (melanin bench)", why(term, scene)))
+        } else if negligible && top <= budget {
             budget -= top;
             (true, format!("{} within the bound", why(term, scene)))
-        } else if top <= opts.bound && p95 <= P95_FACTOR * opts.bound {
+        } else if negligible {
             (false, "small, but the budget is spent by earlier skips".to_string())
         } else {
             (false, "above the bound".to_string())
         };
         if skip {
             plan.skipped_share += top;
+            plan.estimated_saving += saving;
         }
-        plan.terms.push(TermDecision { term, skip, share, share_p95: p95, reason });
+        plan.terms.push(TermDecision { term, skip, negligible, saving, share, share_p95: p95, reason });
     }
     plan
 }
