@@ -145,3 +145,91 @@ fn shipped_examples_render() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+fn exr_pixels(p: &Path) -> Vec<f32> {
+    image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_rgb32f().into_raw()
+}
+
+/// `--explain` prints the plan before the work, and the render is that plan: a skipped ambient
+/// is really not evaluated (the image equals a render of the scene with ambient 0 by hand), and
+/// a plan that skips nothing renders exactly what the plain render does.
+#[test]
+fn explain_prints_the_plan_and_renders_exactly_it() {
+    let dir = tmp_dir("explain");
+    let mut weak = small_scene(0.2);
+    weak["ambient"] = json!([0.0005, 0.0005, 0.0005]);
+    let weak_path = write(&dir, "weak.json", &weak);
+    let planned = dir.join("planned.exr");
+    let o = melanin(&["render", &weak_path, "-o", planned.to_str().unwrap(), "--explain"]);
+    assert_clean_exit(&o, 0);
+    let e = stderr(&o);
+    assert!(e.contains("plan (bound:") && e.contains("skip ambient") && e.contains("est. saving"), "{e}");
+    assert!(e.find("plan (bound:").unwrap() < e.find("planned.exr").unwrap(), "the plan comes before the render's summary: {e}");
+    assert!(String::from_utf8_lossy(&o.stdout).is_empty(), "--explain prints to stderr");
+    let mut off = weak.clone();
+    off["ambient"] = json!([0, 0, 0]);
+    let by_hand = dir.join("by_hand.exr");
+    assert_clean_exit(&melanin(&["render", &write(&dir, "off.json", &off), "-o", by_hand.to_str().unwrap(), "--quiet"]), 0);
+    let with_ambient = dir.join("with_ambient.exr");
+    assert_clean_exit(&melanin(&["render", &weak_path, "-o", with_ambient.to_str().unwrap(), "--quiet"]), 0);
+    let (a, b, c) = (exr_pixels(&planned), exr_pixels(&by_hand), exr_pixels(&with_ambient));
+    assert_eq!(a, b, "the planned render differs from the scene with ambient 0 by hand");
+    assert_ne!(a, c, "the weak ambient changes the image (else the test proves nothing)");
+    // The planner's bound: the skipped ambient changes the hair's mean radiance by <= 1%.
+    let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+    assert!((mean(&c) - mean(&a)).abs() <= 0.01 * mean(&c), "skipping changed the mean by {} of {}", mean(&c) - mean(&a), mean(&c));
+
+    // Strong ambient: nothing to skip, so the plan renders the plain render exactly; to stdout.
+    let strong = write(&dir, "strong.json", &small_scene(0.2));
+    let (p, q) = (dir.join("p.exr"), dir.join("q.exr"));
+    let o = melanin(&["render", &strong, "-o", p.to_str().unwrap(), "--explain=stdout", "--quiet"]);
+    assert_clean_exit(&o, 0);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("keep ambient") && out.contains("above the bound"), "{out}");
+    assert_clean_exit(&melanin(&["render", &strong, "-o", q.to_str().unwrap(), "--quiet"]), 0);
+    assert_eq!(exr_pixels(&p), exr_pixels(&q), "a plan without skips must render the plain scene");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Culling: strands that neither appear in the image nor shadow it are not built, and the image
+/// is the same as the full render's (no ambient, so culling is exact).
+#[test]
+fn plan_culls_strands_outside_the_view_without_changing_the_image() {
+    let dir = tmp_dir("cull");
+    let mut v = small_scene(0.2);
+    v["ambient"] = json!([0, 0, 0]);
+    // A camera zoomed on the left edge of the swatch (x in [-1, 1]); light from the camera.
+    v["camera"] = json!({ "projection": "orthographic", "position": [-0.8, 0, 50], "look_at": [-0.8, 0, 0], "ortho_scale": 1.0 });
+    v["lights"] = json!([{ "direction": [0, 0, 1], "irradiance": [5, 5, 5] }]);
+    let scene = write(&dir, "zoom.json", &v);
+    let (p, q) = (dir.join("p.exr"), dir.join("q.exr"));
+    let o = melanin(&["render", &scene, "-o", p.to_str().unwrap(), "--plan"]);
+    assert_clean_exit(&o, 0);
+    let e = stderr(&o);
+    assert!(!e.contains("plan (bound:"), "--plan alone prints no plan: {e}");
+    let kept: usize = e.split(" strands (").next().and_then(|s| s.rsplit(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{e}"));
+    assert!(kept < 150, "only {kept} of 200 strands culled: {e}");
+    assert_clean_exit(&melanin(&["render", &scene, "-o", q.to_str().unwrap(), "--quiet"]), 0);
+    let (a, b) = (exr_pixels(&p), exr_pixels(&q));
+    let dev = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let peak = b.iter().copied().fold(0.0f32, f32::max);
+    assert!(peak > 0.0 && dev <= 1e-5 * peak, "culled render differs by {dev} (peak {peak})");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn plan_flags_reject_bad_input() {
+    let dir = tmp_dir("planbad");
+    let scene = write(&dir, "s.json", &small_scene(0.2));
+    let out = dir.join("o.png");
+    let o = melanin(&["render", &scene, "-o", out.to_str().unwrap(), "--bound", "2"]);
+    assert_clean_exit(&o, 2);
+    assert!(stderr(&o).contains("bound"), "{}", stderr(&o));
+    let o = melanin(&["render", &scene, "-o", out.to_str().unwrap(), "--plan", "--aov"]);
+    assert_clean_exit(&o, 2);
+    assert!(stderr(&o).contains("--aov"), "{}", stderr(&o));
+    let o = melanin(&["render", &scene, "-o", out.to_str().unwrap(), "--explain=stdlog"]);
+    assert_clean_exit(&o, 2);
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

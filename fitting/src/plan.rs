@@ -14,6 +14,8 @@
 //!   layers (n >= 1 fibres toward the light) the light arrives only through other fibres, with
 //!   Zinke's transmittance d_f a_f^n. Where that is below [`DEEP_CUT`] in every channel (dark
 //!   sigma_a, or many fibres) the table entry is 0 instead of an evaluation of the model.
+//!   Off by default: `melanin bench` measures no saving from it (the light tables take a few
+//!   ms of a fit), and the plan says so; the bench still measures it.
 //!
 //! TT under front light, the other render-side skip, is not a fit-side option: the fitter's
 //! tables hold the whole model, and a lobe switch in the render crate's dual scattering does
@@ -42,7 +44,10 @@ pub struct FitPlanOptions {
 
 impl Default for FitPlanOptions {
     fn default() -> Self {
-        FitPlanOptions { drop_empty_regions: true, remap_knots: true, deep_cut: true }
+        // The deep-layer cut is off by default: `melanin bench` measures no saving from it (the
+        // light tables it thins take a few ms of a fit), and a skip that saves nothing only
+        // adds error.
+        FitPlanOptions { drop_empty_regions: true, remap_knots: true, deep_cut: false }
     }
 }
 
@@ -202,6 +207,10 @@ impl FitPlan {
         if let Some(e) = self.deep_cut {
             s += &format!(
                 "  skip global multiple scattering of very dark hair in the surrogate: deep layers (n >= 1 fibres toward the light) left at 0 where d_f a_f^n < {e:.0e} in every channel; error bound: such an entry is below {e:.0e} of the largest spread lobe (a lit layer's R lobe is 0.05 to 0.5 per sr); est. saving: within the timing noise (melanin bench)\n"
+            );
+        } else {
+            s += &format!(
+                "  keep global multiple scattering of very dark hair in the surrogate: its deep layers where d_f a_f^n < {DEEP_CUT:.0e} are negligible, but leaving them out saves no measurable time (melanin bench: the light tables take a few ms of a fit)\n"
             );
         }
         s
