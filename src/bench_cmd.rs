@@ -52,6 +52,10 @@ pub struct Args {
     /// No progress messages.
     #[arg(long)]
     quiet: bool,
+
+    /// Print the tables in Markdown (for a README).
+    #[arg(long)]
+    markdown: bool,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
@@ -89,6 +93,6 @@ pub fn run(args: Args) -> Result<(), CliError> {
             text += &format!("{scene}:\n{plan}\n");
         }
     }
-    text += &bench::table(&rep);
+    text += &if args.markdown { bench::table_markdown(&rep) } else { bench::table(&rep) };
     write_stdout(&text)
 }

@@ -87,14 +87,17 @@ pub struct Row {
 }
 
 /// One skip's measured saving and error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct SkipRow {
     pub side: &'static str,
     pub skip: String,
     pub scene: String,
-    /// The planner's decision on this scene ("skip", "keep") and its estimate of the share.
+    /// The planner's decision on this scene ("skip", "keep", "negligible, kept") and its
+    /// estimate of the share of the mean radiance (culling: of the strands).
     pub planner: String,
     pub estimate: Option<f64>,
+    /// The planner's estimate of the saving, as a fraction of the render time.
+    pub estimated_saving: Option<f64>,
     /// Median seconds without and with the skip.
     pub seconds_without: Option<f64>,
     pub seconds_with: Option<f64>,
@@ -103,6 +106,10 @@ pub struct SkipRow {
     /// Delta E00 (render) or largest |rho| (fit) between the runs with and without the skip.
     pub error_added: f64,
     pub unit: &'static str,
+    /// Render: measured relative change of the hair's mean radiance (largest channel), the
+    /// quantity the planner's bound limits, and that bound (culling: 0).
+    pub radiance_change: Option<f64>,
+    pub bound: Option<f64>,
     /// Fits: largest |rho - truth| without and with the skip, and the added error in units of
     /// the std the fit without the skip reports (largest over the knots).
     pub truth_without: Option<f64>,
@@ -239,6 +246,25 @@ fn upsample(px: &[[f64; 3]], w: usize, h: usize, f: usize) -> Vec<[f64; 3]> {
         }
     }
     out
+}
+
+/// Relative change of the mean radiance over the pixels with coverage >= 0.5 from `a` to `b`
+/// (largest channel): what the planner's bound limits.
+fn mean_change(a: &[[f64; 3]], b: &[[f64; 3]], coverage: &[f64]) -> f64 {
+    let (mut ma, mut mb, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
+    for i in 0..a.len().min(b.len()).min(coverage.len()) {
+        if coverage[i] >= 0.5 {
+            for c in 0..3 {
+                ma[c] += a[i][c];
+                mb[c] += b[i][c];
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return f64::NAN;
+    }
+    (0..3).filter(|&c| ma[c] > 0.0).map(|c| (mb[c] - ma[c]).abs() / ma[c]).fold(0.0, f64::max)
 }
 
 /// Exposure of the comparison: the hair's 99th percentile at 0.8 (the regression photos').
@@ -541,9 +567,13 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     // ---------------- render ----------------
     let front_case = bench_case("front", "brown swatch (0.20, 0.10), front light, ambient", (0.20, 0.10), q);
     let dark_case = bench_case("dark", "black swatch (0.49, 0.02), front light, ambient", (0.49, 0.02), q);
+    // A studio shot of black hair against a black backdrop: the environment is 0.05% of the
+    // key light, so the planner skips it.
+    let studio_case = Case { ambient: 0.0005, ..bench_case("dark studio", "black swatch (0.49, 0.02), front light, ambient 0.05% of the light", (0.49, 0.02), q) };
     let scenes = [
         RenderScene3 { name: "front", what: front_case.what, sf: bench_scene(&front_case, &root.join("front"), &opts.data_dir)?, size: front_case.size },
         RenderScene3 { name: "dark", what: dark_case.what, sf: bench_scene(&dark_case, &root.join("dark"), &opts.data_dir)?, size: dark_case.size },
+        RenderScene3 { name: "dark studio", what: studio_case.what, sf: bench_scene(&studio_case, &root.join("dark_studio"), &opts.data_dir)?, size: studio_case.size },
         RenderScene3 {
             name: "head zoom",
             what: "generated head, 20000 strands (quick: 6000), camera zoomed on the side, no ambient",
@@ -605,9 +635,13 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         let ov = Overrides { mode: None, spp: Some(def_spp), width: Some(sc.size), height: Some(sc.size) };
         let planned = planner::build_planned(&sc.sf, &ov, &PlanOptions { bound: opts.bound, ..PlanOptions::default() }, false).map_err(|e| e.to_string())?;
         plans.push((format!("render {} ({})", sc.name, sc.what), planned.plan.explain()));
-        let decision = |t: Term| -> (String, Option<f64>) {
-            planned.plan.terms.iter().find(|d| d.term == t).map_or(("-".into(), None), |d| {
-                (if d.skip { "skip" } else { "keep" }.into(), Some(d.share.iter().copied().fold(0.0, f64::max)))
+        let decision = |t: Term| -> (String, Option<f64>, Option<f64>) {
+            planned.plan.terms.iter().find(|d| d.term == t).map_or(("-".into(), None, None), |d| {
+                (
+                    if d.skip { "skip" } else if d.negligible { "negligible, kept" } else { "keep" }.into(),
+                    Some(d.share.iter().copied().fold(0.0, f64::max)),
+                    Some(d.saving),
+                )
             })
         };
         let t_def = median(def_runs);
@@ -628,13 +662,17 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                 detail: r.detail.clone(),
             });
             let added = regress::image_delta_e(&rdef.out.image.pixels, &full_res(&r.out, v.scale), &cov, gain);
+            let change = mean_change(&rdef.out.image.pixels, &full_res(&r.out, v.scale), &cov);
             let saved = paired_saving(def_runs, runs);
-            let skip = |skip: String, planner: String, estimate: Option<f64>, note: String| SkipRow {
+            let skip = |skip: String, planner: String, estimate: Option<f64>, estimated_saving: Option<f64>, bound: Option<f64>, note: String| SkipRow {
                 side: "render",
                 skip,
                 scene: sc.name.into(),
                 planner,
                 estimate,
+                estimated_saving,
+                radiance_change: Some(change),
+                bound,
                 seconds_without: Some(t_def),
                 seconds_with: Some(secs),
                 saved_seconds: Some(saved),
@@ -646,22 +684,25 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                 error_in_std: None,
                 note,
             };
+            let bound = Some(opts.bound);
             match v.family {
                 "terms" => {
                     let t = v.off[0];
-                    let (dec, est) = decision(t);
+                    let (dec, est, es) = decision(t);
                     let note = match t {
                         Term::Global => "applied as d_f = 0: its terms are not evaluated, but shadow rays still count crossings (a hook would use any-hit rays)".to_string(),
                         Term::Backscatter => "applied as d_b = 0".to_string(),
                         _ => "ambient = 0: no ambient density grids, no ambient shading".to_string(),
                     };
-                    skips.push(skip(t.name().into(), dec, est, note));
+                    skips.push(skip(t.name().into(), dec, est, es, bound, note));
                 }
                 "cull" if v.cull == Cull::IgnoreAmbient => {
                     skips.push(skip(
                         "strands outside the view, ambient occlusion ignored".into(),
                         "refused".into(),
                         None,
+                        None,
+                        Some(0.0),
                         format!("not a planner option: with an ambient environment the planner keeps every strand; this row measures why ({})", r.detail),
                     ));
                 }
@@ -677,7 +718,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                     skips.push(skip(
                         "strands outside the view (frustum culling)".into(),
                         if culled > 0 { "skip".into() } else { "keep".into() },
-                        c.map(|c| c.culled as f64 / (c.kept + c.culled) as f64),
+                        c.map(|c| c.fraction()),
+                        c.map(|c| if c.culled > 0 { c.estimated_saving() } else { 0.0 }),
+                        Some(0.0),
                         note,
                     ));
                 }
@@ -696,7 +739,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                         "the planner's whole plan".into(),
                         if skipped.is_empty() { "nothing to skip".into() } else { skipped.join("+") },
                         p.map(|p| p.skipped_share),
-                        "includes the planning (probe rays, culling test); TT/TRT skips are decided but not applied".into(),
+                        p.map(|p| p.estimated_saving),
+                        bound,
+                        "the render `melanin render --plan` makes, including the planning (probe rays, culling test)".into(),
                     ));
                 }
                 _ => {}
@@ -715,7 +760,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             }
             for (t, l) in [(Term::DirectTT, 1usize), (Term::DirectTRT, 2usize)] {
                 let img: Vec<[f64; 3]> = rdef.out.image.pixels.iter().zip(&split.lobes[l]).map(|(p, s)| [0, 1, 2].map(|c| p[c] - s[c])).collect();
-                let (dec, est) = decision(t);
+                let (dec, est, _) = decision(t);
                 rows.push(Row {
                     side: "render",
                     scene: sc.name.into(),
@@ -736,6 +781,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                     scene: sc.name.into(),
                     planner: dec,
                     estimate: est,
+                    estimated_saving: None,
+                    radiance_change: Some(mean_change(&rdef.out.image.pixels, &img, &cov)),
+                    bound: Some(opts.bound),
                     seconds_without: Some(t_def),
                     seconds_with: None,
                     saved_seconds: None,
@@ -861,6 +909,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             scene: scene.into(),
             planner: if b.plan_text.is_some() { "skip".into() } else { "-".into() },
             estimate: None,
+            estimated_saving: None,
+            radiance_change: None,
+            bound: None,
             seconds_without: a.state.is_ok().then_some(ta),
             seconds_with: b.state.is_ok().then_some(tb),
             saved_seconds: both.then_some(saved),
@@ -977,6 +1028,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         scene: "-".into(),
         planner: "-".into(),
         estimate: None,
+        estimated_saving: None,
+        radiance_change: None,
+        bound: None,
         seconds_without: None,
         seconds_with: None,
         saved_seconds: None,
@@ -999,66 +1053,149 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     Ok(BenchReport { schema: SCHEMA, quick: q, repeats: reps, bound: opts.bound, rows, skips, plans, notes, total_seconds: 0.0 })
 }
 
-/// The Pareto table (stdout): every setting sorted by time per side and scene, Pareto rows
-/// marked, then the skips.
-pub fn table(rep: &BenchReport) -> String {
-    let mut s = String::new();
+/// The rows of each (side, scene) table sorted by time: (title, header, rows).
+fn pareto_cells(rep: &BenchReport) -> Vec<(String, Vec<String>, Vec<Vec<String>>)> {
     let mut keys: Vec<(&str, String)> = Vec::new();
     for r in &rep.rows {
         if !keys.iter().any(|k| k.0 == r.side && k.1 == r.scene) {
             keys.push((r.side, r.scene.clone()));
         }
     }
+    let mut out = Vec::new();
     for (side, scene) in keys {
         let mut v: Vec<&Row> = rep.rows.iter().filter(|r| r.side == side && r.scene == scene).collect();
         v.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
         let unit = v[0].unit;
-        s += &format!(
-            "\n{side} / {scene}: time (median of {}) vs error against the reference ({})\n",
+        let title = format!(
+            "{side} / {scene}: wall seconds (median of {}) vs error against the reference ({})",
             rep.repeats,
-            if unit == "dE00" { "mean Delta E00 over hair" } else { "largest |rho| difference over the observed t" }
+            if unit == "dE00" { "mean Delta E00 over the hair" } else { "largest |rho| difference over the observed t" }
         );
-        s += &format!("  {:<3} {:<62} {:>10} {:>9}{}\n", "", "setting", "seconds", unit, if unit == "rho" { format!(" {:>9}", "vs truth") } else { String::new() });
-        for r in v {
-            s += &format!(
-                "  {:<3} {:<62} {:>10} {:>9}{}\n",
-                if r.reference { "ref" } else if r.pareto { "*" } else { "" },
-                r.setting,
-                if r.runs.is_empty() { "(=default)".to_string() } else { format!("{:.3}", r.seconds) },
-                if r.error.is_nan() { "-".into() } else if unit == "rho" { format!("{:.4}", r.error) } else { format!("{:.3}", r.error) },
-                r.error_truth.map_or(String::new(), |e| format!(" {e:>9.4}"))
-            );
+        let mut head: Vec<String> = ["", "setting", "seconds", unit].iter().map(|s| s.to_string()).collect();
+        if unit == "rho" {
+            head.push("vs truth".into());
+        }
+        let rows = v
+            .iter()
+            .map(|r| {
+                let mut c = vec![
+                    if r.reference { "ref" } else if r.pareto { "*" } else { "" }.to_string(),
+                    r.setting.clone(),
+                    if r.runs.is_empty() { "(=default)".to_string() } else { format!("{:.3}", r.seconds) },
+                    if r.error.is_nan() { "-".into() } else if unit == "rho" { format!("{:.4}", r.error) } else { format!("{:.3}", r.error) },
+                ];
+                if unit == "rho" {
+                    c.push(r.error_truth.map_or("-".into(), |e| format!("{e:.4}")));
+                }
+                c
+            })
+            .collect();
+        out.push((title, head, rows));
+    }
+    out
+}
+
+/// The per-skip table: header and rows.
+fn skip_cells(rep: &BenchReport) -> (Vec<String>, Vec<Vec<String>>) {
+    let head = [
+        "side", "skip", "scene", "planner", "share", "est. saving", "saved s", "saved", "error added", "mean change", "bound", "in std", "fit vs truth without -> with",
+    ];
+    let pct = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |e| if e.is_nan() { "-".into() } else { format!("{:.*}%", d, 100.0 * e) });
+    let rows = rep
+        .skips
+        .iter()
+        .map(|k| {
+            vec![
+                k.side.to_string(),
+                k.skip.clone(),
+                k.scene.clone(),
+                k.planner.clone(),
+                pct(k.estimate, 2),
+                pct(k.estimated_saving, 0),
+                k.saved_seconds.map_or("n/a".into(), |v| format!("{v:.3}")),
+                k.saved_percent.map_or("n/a".into(), |v| format!("{v:.0}%")),
+                if k.error_added.is_nan() { "-".into() } else if k.unit == "rho" { format!("{:.4} rho", k.error_added) } else { format!("{:.3} dE", k.error_added) },
+                pct(k.radiance_change, 2),
+                pct(k.bound, 1),
+                k.error_in_std.map_or("-".into(), |v| format!("{v:.2}")),
+                match (k.truth_without, k.truth_with) {
+                    (Some(a), Some(b)) => format!("{a:.4} -> {b:.4}"),
+                    (None, Some(b)) => format!("(fails) -> {b:.4}"),
+                    _ => "-".into(),
+                },
+            ]
+        })
+        .collect();
+    (head.iter().map(|s| s.to_string()).collect(), rows)
+}
+
+/// Aligned plain-text columns (numbers right-aligned from column `right_from`).
+fn aligned(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String {
+    let mut w: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
+    for r in rows {
+        for (i, c) in r.iter().enumerate() {
+            w[i] = w[i].max(c.chars().count());
         }
     }
-    s += "\n  * = Pareto-optimal (no other setting is both faster and more accurate)\n";
-    s += &format!("\nskips (planner bound {:.1}% of the mean radiance): measured saving and added error against the same run without the skip\n", 100.0 * rep.bound);
-    s += &format!(
-        "  {:<6} {:<44} {:<38} {:<14} {:>8} {:>8} {:>6} {:>9} {:>7}  {}\n",
-        "side", "skip", "scene", "planner", "share", "saved s", "saved", "error", "in std", "fit vs truth without -> with"
-    );
-    for k in &rep.skips {
-        s += &format!(
-            "  {:<6} {:<44} {:<38} {:<14} {:>8} {:>8} {:>6} {:>9} {:>7}  {}\n",
-            k.side,
-            k.skip,
-            k.scene,
-            k.planner,
-            k.estimate.map_or("-".into(), |e| format!("{:.2}%", 100.0 * e)),
-            k.saved_seconds.map_or("n/a".into(), |v| format!("{v:.3}")),
-            k.saved_percent.map_or("n/a".into(), |v| format!("{v:.0}%")),
-            if k.error_added.is_nan() { "-".into() } else if k.unit == "rho" { format!("{:.4}", k.error_added) } else { format!("{:.3} dE", k.error_added) },
-            k.error_in_std.map_or(String::new(), |v| format!("{v:.2}")),
-            match (k.truth_without, k.truth_with) {
-                (Some(a), Some(b)) => format!("{a:.4} -> {b:.4}"),
-                (None, Some(b)) => format!("(fails) -> {b:.4}"),
-                _ => String::new(),
+    let line = |cells: &[String]| -> String {
+        let mut l = String::from("  ");
+        for (i, c) in cells.iter().enumerate() {
+            let pad = " ".repeat(w[i] - c.chars().count());
+            if left.contains(&i) {
+                l += &format!("{c}{pad}  ");
+            } else {
+                l += &format!("{pad}{c}  ");
             }
-        );
+        }
+        l.trim_end().to_string() + "\n"
+    };
+    let mut s = line(head);
+    for r in rows {
+        s += &line(r);
     }
+    s
+}
+
+const SKIP_LEGEND: &str = "share: the planner's estimate of the term's share of the hair's mean radiance (culling: of the strands); est. saving: its estimate of the time saved; saved: measured (median of the paired differences of the rounds); error added: against the same run without the skip; mean change: measured change of the hair's mean radiance (largest channel), which the bound limits";
+
+/// The Pareto table (stdout): every setting sorted by time per side and scene, Pareto rows
+/// marked, then the skips.
+pub fn table(rep: &BenchReport) -> String {
+    let mut s = String::new();
+    for (title, head, rows) in pareto_cells(rep) {
+        s += &format!("\n{title}\n");
+        s += &aligned(&head, &rows, &[0, 1]);
+    }
+    s += "\n  * = Pareto-optimal (no other setting of the scene is both faster and more accurate)\n";
+    s += &format!("\nskips (planner bound {:.1}% of the mean radiance): measured saving and added error against the same run without the skip\n", 100.0 * rep.bound);
+    let (head, rows) = skip_cells(rep);
+    s += &aligned(&head, &rows, &[0, 1, 2, 3, 12]);
+    s += &format!("  {SKIP_LEGEND}\n");
     for n in &rep.notes {
         s += &format!("  note: {n}\n");
     }
     s += &format!("total {:.1} s\n", rep.total_seconds);
+    s
+}
+
+/// The same tables in Markdown (for the README and docs/regress.md).
+pub fn table_markdown(rep: &BenchReport) -> String {
+    let md = |head: &[String], rows: &[Vec<String>]| -> String {
+        let mut s = format!("| {} |\n|{}|\n", head.join(" | "), head.iter().map(|_| "---").collect::<Vec<_>>().join("|"));
+        for r in rows {
+            s += &format!("| {} |\n", r.join(" | ").replace('*', "\\*"));
+        }
+        s
+    };
+    let mut s = String::new();
+    for (title, head, rows) in pareto_cells(rep) {
+        s += &format!("\n**{title}** (\\* = Pareto-optimal)\n\n{}", md(&head, &rows));
+    }
+    let (head, rows) = skip_cells(rep);
+    s += &format!("\n**Skips** (planner bound {:.1}% of the mean radiance)\n\n{}\n{SKIP_LEGEND}.\n", 100.0 * rep.bound, md(&head, &rows));
+    for n in &rep.notes {
+        s += &format!("\nNote: {n}\n");
+    }
     s
 }
 

@@ -178,7 +178,17 @@ impl Culling {
     pub fn fraction(&self) -> f64 {
         self.culled as f64 / (self.kept + self.culled).max(1) as f64
     }
+    /// Estimated saving, as a fraction of the render's wall time: [`CULL_COST_SHARE`] of the
+    /// culled fraction.
+    pub fn estimated_saving(&self) -> f64 {
+        CULL_COST_SHARE * self.fraction()
+    }
 }
+
+/// Share of a render's wall time that scales with the number of strands built (strand
+/// preparation, BVH build, part of the traversal): `melanin bench --quick` measured a saving of
+/// 9% for 47% of the strands culled on the head zoom (0.19); re-measure with the bench.
+pub const CULL_COST_SHARE: f64 = 0.2;
 
 /// A render plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -190,8 +200,8 @@ pub struct RenderPlan {
     pub culling: Option<Culling>,
     /// Sum of the shares of the skipped terms (largest channel).
     pub skipped_share: f64,
-    /// Estimated saving of the term skips, as a fraction of the render's wall time (culling's
-    /// is [`Culling::fraction`] of the scene build and some of the traversal).
+    /// Estimated saving of the skips (terms and culling), as a fraction of the render's wall
+    /// time.
     pub estimated_saving: f64,
     pub notes: Vec<String>,
 }
@@ -231,7 +241,8 @@ impl RenderPlan {
             s += &format!("  {verb} strands outside the view: {}", c.reason);
             if c.culled > 0 {
                 s += &format!(
-                    "; error bound 0 (a culled strand neither appears in the image nor shadows it); est. saving: {:.0}% of the scene build (BVH, strand preparation) and of the shadow-ray traversal",
+                    "; error bound 0 (a culled strand neither appears in the image nor shadows it); est. saving {:.0}% of the render time ({:.0}% fewer strands to prepare, build into the BVH and traverse)",
+                    100.0 * c.estimated_saving(),
                     100.0 * c.fraction()
                 );
             }
@@ -262,7 +273,7 @@ impl RenderPlan {
             );
         }
         s += &format!(
-            "  skipped terms in total: {:.2}% of the mean radiance (largest channel; bound {b:.1}%); estimated saving {:.0}% of the render time\n",
+            "  skipped terms in total: {:.2}% of the mean radiance (largest channel; bound {b:.1}%); estimated saving of the plan {:.0}% of the render time\n",
             100.0 * self.skipped_share,
             100.0 * self.estimated_saving
         );
@@ -560,6 +571,7 @@ pub fn build_planned(sf: &SceneFile, overrides: &Overrides, opts: &PlanOptions, 
     let mut b = build_scene(sf, overrides, opts.cull, TableResolution::default())?;
     let mut plan = plan_terms(&b.scene, &b.settings, opts);
     plan.culling = b.culling.take();
+    plan.estimated_saving += plan.culling.as_ref().map_or(0.0, |c| c.estimated_saving());
     if apply {
         let not = plan.apply(&mut b.scene);
         if !not.is_empty() {
