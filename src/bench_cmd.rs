@@ -56,6 +56,10 @@ pub struct Args {
     /// Print the tables in Markdown (for a README).
     #[arg(long)]
     markdown: bool,
+
+    /// Do not run: read a report written by --out, print its tables and draw --plot from it.
+    #[arg(long, value_name = "BENCH.json", conflicts_with_all = ["out", "quick", "keep"])]
+    from: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
@@ -67,20 +71,24 @@ pub fn run(args: Args) -> Result<(), CliError> {
             return Err(CliError::usage(format!("--plot {}: the plot is a .png", p.display())));
         }
     }
-    let opts = BenchOptions {
-        quick: args.quick,
-        repeats: args.repeats as usize,
-        data_dir: args.data.clone().unwrap_or_else(melanin_fitting::regress::default_data_dir),
-        keep_dir: args.keep.clone(),
-        bound: args.bound,
+    let rep = if let Some(f) = &args.from {
+        bench::read_report(f).map_err(CliError::usage)?
+    } else {
+        let opts = BenchOptions {
+            quick: args.quick,
+            repeats: args.repeats as usize,
+            data_dir: args.data.clone().unwrap_or_else(melanin_fitting::regress::default_data_dir),
+            keep_dir: args.keep.clone(),
+            bound: args.bound,
+        };
+        let quiet = args.quiet;
+        bench::run_bench(&opts, &mut |m| {
+            if !quiet {
+                let _ = writeln!(std::io::stderr(), "bench: {m}");
+            }
+        })
+        .map_err(CliError::failure)?
     };
-    let quiet = args.quiet;
-    let rep = bench::run_bench(&opts, &mut |m| {
-        if !quiet {
-            let _ = writeln!(std::io::stderr(), "bench: {m}");
-        }
-    })
-    .map_err(CliError::failure)?;
     if let Some(p) = &args.out {
         bench::write_report(&rep, p).map_err(CliError::failure)?;
     }

@@ -41,7 +41,7 @@ use melanin_render::integrator::{self, FibreCount, RenderOutput};
 use melanin_render::planner::{self, Cull, PlanOptions, RenderPlan, Term};
 use melanin_render::scene::{Overrides, SceneFile};
 use melanin_render::strand_melanin::{Curve, RegionMelanin};
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -62,21 +62,26 @@ pub struct BenchOptions {
 }
 
 /// One setting's time and error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Row {
     /// "render" or "fit".
+    #[serde(deserialize_with = "static_str")]
     pub side: &'static str,
     /// The scene or photo.
     pub scene: String,
     /// What is varied: "spp", "table", "terms", ...
+    #[serde(deserialize_with = "static_str")]
     pub family: &'static str,
     pub setting: String,
     /// Median wall seconds, and every run.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub seconds: f64,
     pub runs: Vec<f64>,
     /// Against the most accurate setting: mean Delta E00 (render) or largest |rho| (fit).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub error: f64,
     /// "dE00" or "rho".
+    #[serde(deserialize_with = "static_str")]
     pub unit: &'static str,
     /// Fits: largest |rho - truth| over the observed t.
     pub error_truth: Option<f64>,
@@ -87,8 +92,9 @@ pub struct Row {
 }
 
 /// One skip's measured saving and error.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct SkipRow {
+    #[serde(deserialize_with = "static_str")]
     pub side: &'static str,
     pub skip: String,
     pub scene: String,
@@ -104,7 +110,9 @@ pub struct SkipRow {
     pub saved_seconds: Option<f64>,
     pub saved_percent: Option<f64>,
     /// Delta E00 (render) or largest |rho| (fit) between the runs with and without the skip.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub error_added: f64,
+    #[serde(deserialize_with = "static_str")]
     pub unit: &'static str,
     /// Render: measured relative change of the hair's mean radiance (largest channel), the
     /// quantity the planner's bound limits, and that bound (culling: 0).
@@ -119,8 +127,9 @@ pub struct SkipRow {
 }
 
 /// The bench report (JSON).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BenchReport {
+    #[serde(deserialize_with = "static_str")]
     pub schema: &'static str,
     pub quick: bool,
     pub repeats: usize,
@@ -130,7 +139,36 @@ pub struct BenchReport {
     /// The planners' explanations per scene.
     pub plans: Vec<(String, String)>,
     pub notes: Vec<String>,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub total_seconds: f64,
+}
+
+/// The report's few fixed words (sides, families, units, the schema) as static strings; any
+/// other word in a hand-edited report is leaked (a one-shot CLI reading one file).
+fn static_str<'de, D: Deserializer<'de>>(d: D) -> Result<&'static str, D::Error> {
+    const KNOWN: [&str; 18] = [
+        "render", "fit", "dE00", "rho", SCHEMA, "reference", "default", "spp", "table", "shadows", "ambient", "resolution", "terms", "cull", "plan",
+        "surrogate", "downsample", "skip",
+    ];
+    let s = String::deserialize(d)?;
+    Ok(KNOWN.iter().find(|&&k| k == s).copied().unwrap_or_else(|| Box::leak(s.into_boxed_str())))
+}
+
+/// JSON writes NaN as null: read it back as NaN.
+fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Reads a report written by [`write_report`] (to re-print its tables or re-draw its plot).
+pub fn read_report(path: &Path) -> Result<BenchReport, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    // The report's static words borrow from the text: kept for the process (one file, once).
+    let text: &'static str = Box::leak(text.into_boxed_str());
+    let rep: BenchReport = serde_json::from_str(text).map_err(|e| format!("{}: not a {SCHEMA} report: {e}", path.display()))?;
+    if rep.schema != SCHEMA {
+        return Err(format!("{}: schema {:?}, expected {SCHEMA}", path.display(), rep.schema));
+    }
+    Ok(rep)
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -885,7 +923,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     }
 
     // Fit skips, each against the same fit without it.
-    let fit_skip = |name: &str, scene: &str, truth: &[RegionMelanin], without: &FSet, with: &FSet, skips: &mut Vec<SkipRow>, plans: &mut Vec<(String, String)>, note: String| {
+    // `planner`: what the default fit plan (`melanin fit --explain`) decides.
+    let fit_skip = |name: &str, scene: &str, planner: &str, truth: &[RegionMelanin], without: &FSet, with: &FSet, skips: &mut Vec<SkipRow>, plans: &mut Vec<(String, String)>, note: String| {
         let mut ab = run_fit_rounds(&[without, with], reps).into_iter();
         let (a, b) = (ab.next().expect("run"), ab.next().expect("run"));
         if let Some(t) = &b.plan_text {
@@ -907,7 +946,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             side: "fit",
             skip: name.into(),
             scene: scene.into(),
-            planner: if b.plan_text.is_some() { "skip".into() } else { "-".into() },
+            planner: planner.into(),
             estimate: None,
             estimated_saving: None,
             radiance_change: None,
@@ -941,6 +980,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "knots outside the observed t-range",
         "ombre, crop of the upper 45%, 4 knots",
+        "skip",
         &fit_case.regions,
         &pa,
         &pb,
@@ -982,6 +1022,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "regions with no pixels",
         "ombre + a region over a clipped patch",
+        "skip",
         &fit_case.regions,
         &ea,
         &eb,
@@ -996,6 +1037,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "global multiple scattering of dark hair (surrogate deep layers)",
         "ombre (rho_e 0.22 -> 0.04)",
+        "kept (no saving)",
         &fit_case.regions,
         &ca,
         &cb,
@@ -1015,6 +1057,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "global multiple scattering of dark hair (surrogate deep layers)",
         "black (rho_e 0.49)",
+        "kept (no saving)",
         &black_case.regions,
         &ba,
         &bb,
@@ -1209,12 +1252,14 @@ pub fn write_report(rep: &BenchReport, path: &Path) -> Result<(), String> {
 pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
     crate::plot::register_font()?;
-    let (w, h) = (1400u32, 640u32);
+    let (w, h) = (1400u32, 700u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let panels = root.split_evenly((1, 2));
+        let (main, foot) = root.split_vertically(h - 60);
+        let panels = main.split_evenly((1, 2));
+        let mut crowded: Vec<String> = Vec::new();
         for (panel, side) in panels.iter().zip(["render", "fit"]) {
             // The main scene of each side (the first scene listed).
             let Some(first) = rep.rows.iter().find(|r| r.side == side) else { continue };
@@ -1265,19 +1310,54 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                 "downsample" | "resolution" => RGBColor(255, 127, 14),
                 _ => RGBColor(23, 190, 207),
             };
-            for r in &rows {
+            // Labels placed greedily without overlap (points with equal time and error are
+            // common: settings that change nothing measurable); a label with no free place is
+            // listed under the plot instead.
+            let mut placed: Vec<(i32, i32, i32, i32)> = rows
+                .iter()
+                .map(|r| {
+                    let (x, y) = chart.backend_coord(&(r.seconds, r.error.max(floor)));
+                    (x - 5, y - 5, x + 5, y + 5)
+                })
+                .collect();
+            let mut order: Vec<&&Row> = rows.iter().collect();
+            order.sort_by(|a, b| (b.pareto || b.reference).cmp(&(a.pareto || a.reference)).then(a.seconds.total_cmp(&b.seconds)));
+            for r in order {
                 let c = colour(r.family);
                 let p = (r.seconds, r.error.max(floor));
+                chart.draw_series(std::iter::once(Circle::new(p, 5, c.filled()))).map_err(|e| e.to_string())?;
                 let label: String = if r.reference { "reference".into() } else { r.setting.split(',').next().unwrap_or("").chars().take(34).collect() };
-                let font = ("sans-serif", 11).into_font().color(&c);
-                chart
-                    .draw_series(std::iter::once(EmptyElement::at(p) + Circle::new((0, 0), 5, c.filled()) + Text::new(label, (7, -5), font)))
-                    .map_err(|e| e.to_string())?;
+                let (px, py) = chart.backend_coord(&p);
+                let lw = 6 * label.chars().count() as i32;
+                let free = |x0: i32, y0: i32| !placed.iter().any(|&(a, b, c2, d)| x0 < c2 && x0 + lw > a && y0 < d && y0 + 12 > b);
+                let mut spot = None;
+                'find: for dx in [7, -7 - lw] {
+                    for dy in [-6, 6, -18, 18, -30, 30] {
+                        if free(px + dx, py + dy) {
+                            spot = Some((dx, dy));
+                            break 'find;
+                        }
+                    }
+                }
+                match spot {
+                    Some((dx, dy)) => {
+                        placed.push((px + dx, py + dy, px + dx + lw, py + dy + 12));
+                        let font = ("sans-serif", 11).into_font().color(&c);
+                        chart.draw_series(std::iter::once(EmptyElement::at(p) + Text::new(label, (dx, dy), font))).map_err(|e| e.to_string())?;
+                    }
+                    None => crowded.push(format!("{label} ({:.2} s, {:.3})", r.seconds, r.error)),
+                }
             }
         }
-        root.draw(&Text::new(
-            "red line: Pareto front; errors of 0 (the reference) drawn at the bottom; times are medians of the repeats",
-            (14, h as i32 - 18),
+        if !crowded.is_empty() {
+            let mut line = String::from("unlabelled (overlapping): ");
+            line += &crowded.join("; ");
+            let line: String = line.chars().take(230).collect();
+            foot.draw(&Text::new(line, (14, 30), ("sans-serif", 12).into_font().color(&BLACK))).map_err(|e| e.to_string())?;
+        }
+        foot.draw(&Text::new(
+            "red line: Pareto front; errors of 0 (the reference) drawn at the bottom; times are medians of the repeats; the other scenes are in the table",
+            (14, 10),
             ("sans-serif", 12).into_font().color(&BLACK),
         ))
         .map_err(|e| e.to_string())?;
