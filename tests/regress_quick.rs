@@ -22,7 +22,7 @@ fn quick_suite_reports_and_exit_code_matches_its_cases() {
     for c in cases {
         assert!(!c["regions"].as_array().unwrap().is_empty(), "{}: no regions fitted", c["name"]);
         if c["pass"] != true {
-            assert!(!c["failures"].as_array().map_or(true, |f| f.is_empty()), "{}: failed without a reason", c["name"]);
+            assert!(!c["failures"].as_array().is_none_or(|f| f.is_empty()), "{}: failed without a reason", c["name"]);
         }
     }
     assert_eq!(o.status.success(), !any_failed, "exit status {:?} vs failed cases {any_failed}", o.status);

@@ -640,8 +640,8 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
                 }
             }
             let theta_o = wo.dot(u).clamp(-1.0, 1.0).asin();
-            for c in 0..3 {
-                let av = ds.table.averages(theta_o, sigma[c]);
+            for (c, &s) in sigma.iter().enumerate() {
+                let av = ds.table.averages(theta_o, s);
                 let bs = av.backscatter(ds.d_b);
                 hp.ambient_max[c] = scene.ambient[c] * (av.a_b + av.a_f + 4.0 * ds.d_b * bs.a_b);
             }
@@ -796,8 +796,8 @@ pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<Lig
                 let (dx, dy) = pixel_sample(s, settings.spp, &mut rng);
                 let (o, d) = cam.ray(x as f64 + dx, y as f64 + dy);
                 let Some(hit) = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) else {
-                    for c in 0..3 {
-                        acc[0][c] += scene.background[c];
+                    for (a, b) in acc[0].iter_mut().zip(scene.background) {
+                        *a += b;
                     }
                     continue;
                 };
