@@ -917,4 +917,59 @@ mod tests {
         }
         assert!(lit > 20, "only {lit} pixels with direct light");
     }
+
+    #[test]
+    fn plan_skips_only_applicable_terms_and_stays_within_its_bound() {
+        use crate::generate::{swatch, SwatchSpec};
+        use crate::integrator::{render, UniformAbsorption};
+        let model = swatch(&SwatchSpec { strands: 150, points_per_strand: 12, ..SwatchSpec::default() }).unwrap();
+        let mut geom = FiberGeometry::new();
+        for s in &model.strands {
+            geom.push_strand(&s.points, &s.t_at_points(), s.radius);
+        }
+        let res = TableResolution { n_theta: 31, n_sigma: 16, n_theta_d: 16, n_phi: 40, n_window: 10, n_theta_r: 90, ..Default::default() };
+        let scene = |ambient: f64| RenderScene {
+            bvh: Bvh::build(geom.clone()),
+            camera: Camera::look_at(DVec3::new(-4.0, 0.0, 50.0), DVec3::new(-4.0, 0.0, 0.0), DVec3::Y, Projection::Orthographic { height: 30.0 }, 32, 32).unwrap(),
+            lights: vec![DirectionalLight { direction: DVec3::new(0.3, 0.5, 0.8).normalize(), irradiance: [3.0; 3] }],
+            ambient: [ambient; 3],
+            background: [0.0; 3],
+            shading: DualScattering::with_resolution(Marschner::new(Default::default()), res),
+            absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.45, 0.02))),
+        };
+        let settings = RenderSettings { spp: 2, ..RenderSettings::default() };
+        let opts = PlanOptions::default();
+        // A weak environment (0.02% of the light) on dark hair: the ambient is skipped.
+        let full = scene(0.0006);
+        let plan = plan_terms(&full, &settings, &opts);
+        assert!(plan.skips(Term::Ambient), "{}", plan.explain());
+        assert!(plan.estimated_saving > 0.0);
+        for d in &plan.terms {
+            assert!(!d.skip || d.term.applicable(), "{:?} skipped without a switch", d.term);
+            assert!(!d.skip || d.saving > 0.0, "{:?} skipped for no saving", d.term);
+        }
+        assert!(plan.skipped_share <= opts.bound);
+        let mut planned = scene(0.0006);
+        assert!(plan.apply(&mut planned).is_empty());
+        let mean = |sc: &RenderScene| {
+            let o = render(sc, &settings, &|_, _| {}).unwrap();
+            let (mut m, mut n) = ([0.0; 3], 0.0);
+            for (p, &c) in o.image.pixels.iter().zip(&o.coverage) {
+                if c >= 0.5 {
+                    for k in 0..3 {
+                        m[k] += p[k];
+                    }
+                    n += 1.0;
+                }
+            }
+            m.map(|v| v / n)
+        };
+        let (a, b) = (mean(&full), mean(&planned));
+        for c in 0..3 {
+            assert!(a[c] > b[c], "the environment adds light (else the test proves nothing)");
+            assert!((a[c] - b[c]) / a[c] <= opts.bound, "channel {c}: the skip changed the mean by {:.4}, bound {}", (a[c] - b[c]) / a[c], opts.bound);
+        }
+        // A strong one (20%) is kept.
+        assert!(!plan_terms(&scene(0.6), &settings, &opts).skips(Term::Ambient));
+    }
 }
