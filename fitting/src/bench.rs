@@ -1247,6 +1247,24 @@ pub fn write_report(rep: &BenchReport, path: &Path) -> Result<(), String> {
     regress::write_json_atomic(path, rep)
 }
 
+/// Tick values 1, 2, 5 x 10^k inside [lo, hi] (a log axis spanning less than a decade would
+/// otherwise get no label).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut v = Vec::new();
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return v;
+    }
+    for d in lo.log10().floor() as i32..=hi.log10().ceil() as i32 {
+        for m in [1.0, 2.0, 5.0] {
+            let x = m * 10f64.powi(d);
+            if x >= lo && x <= hi {
+                v.push(x);
+            }
+        }
+    }
+    v
+}
+
 /// The plot: one panel per side (render: mean Delta E00, fit: largest rho difference) against
 /// wall seconds, both logarithmic; every setting a labelled dot, the Pareto front a line.
 pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
@@ -1284,7 +1302,10 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                 .margin(14)
                 .x_label_area_size(44)
                 .y_label_area_size(64)
-                .build_cartesian_2d((x0..x1).log_scale(), (floor..y1 * 2.0).log_scale())
+                .build_cartesian_2d(
+                    (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+                    (floor..y1 * 2.0).log_scale().with_key_points(log_ticks(floor, y1 * 2.0)),
+                )
                 .map_err(|e| e.to_string())?;
             chart
                 .configure_mesh()
