@@ -11,7 +11,8 @@ use melanin_render::scene::{Overrides, SceneFile};
 use std::io::Write;
 use std::path::PathBuf;
 
-/// Print the planner's decisions (--explain) for a scene file or a fit spec.
+/// Print the planner's decisions for a scene file or a fit spec, without running anything: what
+/// `melanin render --explain` and `melanin fit --explain` print before they run that plan.
 ///
 /// A scene (JSON with "hair" and "camera"): strands outside the view and its shadow volume,
 /// regions left without strands, and the terms (direct TT and TRT, global multiple scattering,
@@ -36,6 +37,10 @@ pub struct Args {
     #[arg(long, value_name = "PHOTO")]
     photo: Option<PathBuf>,
 
+    /// Shading mode, overriding the scene's render.mode (scenes).
+    #[arg(long, value_parser = ["dual", "single", "path"])]
+    mode: Option<String>,
+
     /// Samples per pixel, image width and height, overriding the scene's (scenes).
     #[arg(long, value_name = "N")]
     spp: Option<u32>,
@@ -50,7 +55,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| CliError::usage(format!("{}: {e}", args.input.display())))?;
     if v.get("hair").is_some() && v.get("camera").is_some() {
         let sf = SceneFile::parse(&text, &args.input).map_err(|e| CliError::usage(e.to_string()))?;
-        let ov = Overrides { mode: None, spp: args.spp, width: args.width, height: args.height };
+        let mode = args.mode.as_deref().map(|m| m.parse::<melanin_render::integrator::Mode>()).transpose().map_err(CliError::usage)?;
+        let ov = Overrides { mode, spp: args.spp, width: args.width, height: args.height };
         let opts = PlanOptions { bound: args.bound, probe: args.probe, cull: Cull::Safe };
         let p = planner::build_planned(&sf, &ov, &opts, false).map_err(|e| CliError::usage(e.to_string()))?;
         write_stdout(&p.plan.explain())
