@@ -857,25 +857,32 @@ mod tests {
         let model = HairModel { strands: vec![strand_at(0.0, 0.2), behind] };
         assert_eq!(frustum_keep(&model, &cam, &[], 0.0), vec![true, false]);
     }
-    #[test]
-    fn light_split_matches_the_integrator_and_lobes_add_up() {
-        use crate::integrator::{render, FibreCount, RenderSettings, UniformAbsorption};
+    /// A small swatch scene for the planner's tests: `strands` strands, a `size`-pixel square
+    /// orthographic view, one front light of irradiance `e`, uniform melanin `rho`.
+    fn swatch_scene(strands: usize, size: u32, e: f64, ambient: f64, rho: (f64, f64)) -> RenderScene {
         use crate::generate::{swatch, SwatchSpec};
-        let model = swatch(&SwatchSpec { strands: 120, points_per_strand: 12, ..SwatchSpec::default() }).unwrap();
+        use crate::integrator::UniformAbsorption;
+        let model = swatch(&SwatchSpec { strands, points_per_strand: 12, ..SwatchSpec::default() }).unwrap();
         let mut geom = FiberGeometry::new();
         for s in &model.strands {
             geom.push_strand(&s.points, &s.t_at_points(), s.radius);
         }
         let res = TableResolution { n_theta: 31, n_sigma: 16, n_theta_d: 16, n_phi: 40, n_window: 10, n_theta_r: 90, ..Default::default() };
-        let scene = RenderScene {
+        RenderScene {
             bvh: Bvh::build(geom),
-            camera: Camera::look_at(DVec3::new(-4.0, 0.0, 50.0), DVec3::new(-4.0, 0.0, 0.0), DVec3::Y, Projection::Orthographic { height: 30.0 }, 24, 24).unwrap(),
-            lights: vec![DirectionalLight { direction: DVec3::new(0.3, 0.5, 0.8).normalize(), irradiance: [2.0, 2.0, 2.0] }],
-            ambient: [0.0; 3],
+            camera: Camera::look_at(DVec3::new(-4.0, 0.0, 50.0), DVec3::new(-4.0, 0.0, 0.0), DVec3::Y, Projection::Orthographic { height: 30.0 }, size, size).unwrap(),
+            lights: vec![DirectionalLight { direction: DVec3::new(0.3, 0.5, 0.8).normalize(), irradiance: [e; 3] }],
+            ambient: [ambient; 3],
             background: [0.0; 3],
             shading: DualScattering::with_resolution(Marschner::new(Default::default()), res),
-            absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.15, 0.05))),
-        };
+            absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(rho.0, rho.1))),
+        }
+    }
+
+    #[test]
+    fn light_split_matches_the_integrator_and_lobes_add_up() {
+        use crate::integrator::{render, FibreCount, RenderSettings};
+        let scene = swatch_scene(120, 24, 2.0, 0.0, (0.15, 0.05));
         let settings = RenderSettings { spp: 4, fibre_count: FibreCount::Rays, ..RenderSettings::default() };
         let out = render(&scene, &settings, &|_, _| {}).unwrap();
         let split = split_light(&scene, &settings).unwrap();
@@ -894,23 +901,8 @@ mod tests {
 
     #[test]
     fn plan_skips_only_applicable_terms_and_stays_within_its_bound() {
-        use crate::generate::{swatch, SwatchSpec};
-        use crate::integrator::{render, UniformAbsorption};
-        let model = swatch(&SwatchSpec { strands: 150, points_per_strand: 12, ..SwatchSpec::default() }).unwrap();
-        let mut geom = FiberGeometry::new();
-        for s in &model.strands {
-            geom.push_strand(&s.points, &s.t_at_points(), s.radius);
-        }
-        let res = TableResolution { n_theta: 31, n_sigma: 16, n_theta_d: 16, n_phi: 40, n_window: 10, n_theta_r: 90, ..Default::default() };
-        let scene = |ambient: f64| RenderScene {
-            bvh: Bvh::build(geom.clone()),
-            camera: Camera::look_at(DVec3::new(-4.0, 0.0, 50.0), DVec3::new(-4.0, 0.0, 0.0), DVec3::Y, Projection::Orthographic { height: 30.0 }, 32, 32).unwrap(),
-            lights: vec![DirectionalLight { direction: DVec3::new(0.3, 0.5, 0.8).normalize(), irradiance: [3.0; 3] }],
-            ambient: [ambient; 3],
-            background: [0.0; 3],
-            shading: DualScattering::with_resolution(Marschner::new(Default::default()), res),
-            absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.45, 0.02))),
-        };
+        use crate::integrator::render;
+        let scene = |ambient: f64| swatch_scene(150, 32, 3.0, ambient, (0.45, 0.02));
         let settings = RenderSettings { spp: 2, ..RenderSettings::default() };
         let opts = PlanOptions::default();
         // A weak environment (0.02% of the light) on dark hair: the ambient is skipped.
