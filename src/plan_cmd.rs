@@ -3,13 +3,16 @@
 
 use crate::cli_error::{write_stdout, CliError};
 use melanin_fitting::photo::Photo;
-use melanin_fitting::plan::{plan_fit, FitPlanOptions};
+use melanin_fitting::physics::RenderPhysics;
+use melanin_fitting::plan::{plan_fit, FitPlanOptions, PlannedFit};
 use melanin_fitting::spec::FitSpec;
 use melanin_render::planner::{self, Cull, PlanOptions};
 use melanin_render::scene::{Overrides, SceneFile};
+use std::io::Write;
 use std::path::PathBuf;
 
-/// Print the planner's decisions (--explain) for a scene file or a fit spec.
+/// Print the planner's decisions for a scene file or a fit spec, without running anything: what
+/// `melanin render --explain` and `melanin fit --explain` print before they run that plan.
 ///
 /// A scene (JSON with "hair" and "camera"): strands outside the view and its shadow volume,
 /// regions left without strands, and the terms (direct TT and TRT, global multiple scattering,
@@ -34,6 +37,10 @@ pub struct Args {
     #[arg(long, value_name = "PHOTO")]
     photo: Option<PathBuf>,
 
+    /// Shading mode, overriding the scene's render.mode (scenes).
+    #[arg(long, value_parser = ["dual", "single", "path"])]
+    mode: Option<String>,
+
     /// Samples per pixel, image width and height, overriding the scene's (scenes).
     #[arg(long, value_name = "N")]
     spp: Option<u32>,
@@ -48,7 +55,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| CliError::usage(format!("{}: {e}", args.input.display())))?;
     if v.get("hair").is_some() && v.get("camera").is_some() {
         let sf = SceneFile::parse(&text, &args.input).map_err(|e| CliError::usage(e.to_string()))?;
-        let ov = Overrides { mode: None, spp: args.spp, width: args.width, height: args.height };
+        let mode = args.mode.as_deref().map(|m| m.parse::<melanin_render::integrator::Mode>()).transpose().map_err(CliError::usage)?;
+        let ov = Overrides { mode, spp: args.spp, width: args.width, height: args.height };
         let opts = PlanOptions { bound: args.bound, probe: args.probe, cull: Cull::Safe };
         let p = planner::build_planned(&sf, &ov, &opts, false).map_err(|e| CliError::usage(e.to_string()))?;
         write_stdout(&p.plan.explain())
@@ -63,4 +71,17 @@ pub fn run(args: Args) -> Result<(), CliError> {
             args.input.display()
         )))
     }
+}
+
+/// `melanin fit --explain[=WHERE]`: plans the fit, prints the plan to stderr (or stdout) before
+/// the work and returns it for the fit to run (None without --explain).
+pub fn explain_fit<'a>(to: Option<&str>, spec: &FitSpec, photo: &Photo, physics: &'a RenderPhysics) -> Result<Option<PlannedFit<'a>>, CliError> {
+    let Some(to) = to else { return Ok(None) };
+    let p = PlannedFit::new(spec, photo, physics, &FitPlanOptions::default()).map_err(CliError::usage)?;
+    if to == "stdout" {
+        write_stdout(&p.plan.explain())?;
+    } else {
+        let _ = std::io::stderr().write_all(p.plan.explain().as_bytes());
+    }
+    Ok(Some(p))
 }
