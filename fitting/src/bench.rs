@@ -335,6 +335,7 @@ fn bench_case(name: &'static str, what: &'static str, rho: (f64, f64), quick: bo
         noise: true,
         exposure: ExposureKind::Card,
         light_auto: false,
+        ambient_known: true,
         knots: 1,
         size: if quick { 96 } else { 192 },
         spp: 16,

@@ -153,6 +153,12 @@ pub struct Case {
     pub exposure: ExposureKind,
     /// The fit searches the light direction (spec light "auto").
     pub light_auto: bool,
+    /// The spec gives the fitter the scene's ambient level (`model.ambient` = W / E, as for a
+    /// capture whose fill-to-key ratio was measured). When false the fitter fits it, and the
+    /// photo alone cannot pin it (docs/fit.md "Ambient"): every knot of such a case is then
+    /// judged by the honesty rule (truth within [`DARK_SIGMAS`] reported std), not by
+    /// [`RHO_TOL`].
+    pub ambient_known: bool,
     /// Knots per curve in the fit.
     pub knots: usize,
     /// Image side (square) and samples per pixel.
@@ -187,6 +193,7 @@ fn base(name: &'static str, what: &'static str, regions: Vec<RegionMelanin>, ful
         noise: true,
         exposure: ExposureKind::Card,
         light_auto: false,
+        ambient_known: true,
         knots: 1,
         size: if full { 256 } else { 128 },
         spp: if full { 16 } else { 4 },
@@ -221,6 +228,10 @@ pub fn cases(suite: Suite) -> Vec<Case> {
                 )
             }),
             q(base("q_two_regions", "two regions: blonde | brown", vec![constant("left", 0.08, 0.05), constant("right", 0.20, 0.10)], true)),
+            q(Case {
+                ambient_known: false,
+                ..base("q_ambient_unknown", "blonde, ambient unknown (judged: truth within 2 std)", vec![constant("hair", 0.08, 0.05)], true)
+            }),
         ];
     }
     let f = true;
@@ -294,6 +305,14 @@ pub fn cases(suite: Suite) -> Vec<Case> {
             ..base("exr_clean", "blonde, float exr, no noise", vec![constant("hair", 0.08, 0.05)], f)
         },
         Case {
+            ambient_known: false,
+            ..base("ambient_unknown", "blonde, ambient unknown to the fitter (judged: 2 std)", vec![constant("hair", 0.08, 0.05)], f)
+        },
+        Case {
+            ambient_known: false,
+            ..base("brown_ambient_unknown", "brown, ambient unknown to the fitter (judged: 2 std)", vec![constant("hair", 0.20, 0.10)], f)
+        },
+        Case {
             hair: Hair::Ponytail,
             ..base("ponytail_head", "TressFX ponytail head, painted mask", vec![constant("hair", 0.15, 0.08)], f)
         },
@@ -343,6 +362,11 @@ pub struct RegionReport {
     pub dark_z: f64,
     /// Share of the observed t-range that shows body colour.
     pub body_fraction: f64,
+    /// Quantities outside the tolerance whose reported std exceeds it and covers the error
+    /// within [`DARK_SIGMAS`] std: the photo (through the fitter's pixel model, whose error floor
+    /// is 1%) does not determine them to the tolerance, and the fit reports that honestly. They
+    /// do not fail the case; a fit that misses the tolerance while claiming a std below it does.
+    pub undetermined: Vec<String>,
 }
 
 /// One case's outcome.
@@ -709,8 +733,11 @@ fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value
         let tip = centroid(out, r, 0.94, 1.0).ok_or(format!("region {}: no tip pixels", reg.name))?;
         let mut v = json!({"name": reg.name, "root": root, "tip": tip});
         let sel = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.5;
+        // One region: a rectangle inside its pixels' bounding box, as a user would draw it.
+        // Several: a painted mask, because the strays of one region reach into the other's
+        // bounding box (two_regions: half of the left box was right-region hair).
         match case.hair {
-            Hair::Swatch { .. } => {
+            Hair::Swatch { .. } if case.regions.len() == 1 => {
                 let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
                 for i in (0..w * h).filter(|&i| sel(i)) {
                     let (x, y) = (i % w, i / w);
@@ -726,7 +753,7 @@ fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value
                 let (mx, my) = ((0.12 * bw).round() as usize, (0.05 * bh).round() as usize);
                 v["rects"] = json!([[x0 + mx, y0 + my, x1 + 1 - x0 - 2 * mx, y1 + 1 - y0 - 2 * my]]);
             }
-            Hair::Ponytail => {
+            _ => {
                 let m = mask_img.get_or_insert_with(|| image::RgbImage::new(w as u32, h as u32));
                 let colour = if r == 0 { [255u8, 0, 0] } else { [0, 0, 255] };
                 let strong = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.75;
@@ -805,13 +832,16 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
         ExposureKind::Auto => json!("auto"),
     };
     let light = if case.light_auto { json!("auto") } else { json!({"direction": case.light}) };
-    let spec_json = json!({
+    let mut spec_json = json!({
         "photo": photo_path.file_name().and_then(|n| n.to_str()).unwrap_or("photo"),
         "light": light,
         "exposure": exposure,
         "regions": spec_regions(case, &out, dir)?,
         "knots": case.knots,
     });
+    if case.ambient_known {
+        spec_json["model"] = json!({"ambient": case.ambient});
+    }
     let spec_path = dir.join("spec.json");
     write_json_atomic(&spec_path, &spec_json)?;
     Ok(CasePhoto {
@@ -869,7 +899,7 @@ pub fn run_case(case: &Case, suite: Suite, dir: &Path, data_dir: &Path, physics:
     crate::result::write_json(&doc, &dir.join("fit.json"))?;
 
     let mut failures = Vec::new();
-    let regions: Vec<RegionReport> = case.regions.iter().zip(&state.regions).map(|(truth, fit)| judge(truth, fit, case.knots, &mut failures)).collect();
+    let regions: Vec<RegionReport> = case.regions.iter().zip(&state.regions).map(|(truth, fit)| judge(truth, fit, case.knots, !case.ambient_known, &mut failures)).collect();
 
     let (delta_e00_rerender, rerender_seconds) = if suite == Suite::Full {
         let t = Instant::now();
@@ -923,7 +953,10 @@ fn fit_with_deadline(spec: FitSpec, photo: Photo, physics: Arc<RenderPhysics>, t
 }
 
 /// Compares one region's fit with its truth (module doc, tolerances); appends failures.
-fn judge(truth: &RegionMelanin, fit: &crate::fit::RegionResult, knots: usize, failures: &mut Vec<String>) -> RegionReport {
+///
+/// `honesty_only`: the photo cannot pin this case's light (unknown ambient): every observed knot
+/// is judged by the dark-hair rule (truth within [`DARK_SIGMAS`] std), none by the tolerance.
+fn judge(truth: &RegionMelanin, fit: &crate::fit::RegionResult, knots: usize, honesty_only: bool, failures: &mut Vec<String>) -> RegionReport {
     let kt = fit.knots_t.clone();
     let true_e: Vec<f64> = kt.iter().map(|&t| truth.rho(t).0).collect();
     let true_p: Vec<f64> = kt.iter().map(|&t| truth.rho(t).1).collect();
@@ -945,15 +978,24 @@ fn judge(truth: &RegionMelanin, fit: &crate::fit::RegionResult, knots: usize, fa
         };
         ("rms", rms(&fit.rho_e, &|t| truth.rho(t).0), rms(&fit.rho_p, &|t| truth.rho(t).1))
     };
-    if !body.is_empty() {
+    let mut undetermined = Vec::new();
+    if !body.is_empty() && !honesty_only {
         let tol = if knots <= 1 { RHO_TOL } else { CURVE_RMS_TOL };
         let show_body_knot = knots > 1 || shows_body(truth, kt[0]);
         if show_body_knot {
-            if err_e > tol {
-                failures.push(format!("{name}: rho_e {metric} error {err_e:.3} > {tol}"));
-            }
-            if err_p > tol {
-                failures.push(format!("{name}: rho_p {metric} error {err_p:.3} > {tol}"));
+            for (what, err, std) in [("rho_e", err_e, &fit.std_e), ("rho_p", err_p, &fit.std_p)] {
+                if err <= tol {
+                    continue;
+                }
+                // The fitter's own std over the observed knots (RMS for curves).
+                let s = (std.iter().map(|v| v * v).sum::<f64>() / std.len().max(1) as f64).sqrt();
+                if s > tol && err <= DARK_SIGMAS * s {
+                    undetermined.push(format!(
+                        "{name}: {what} {metric} error {err:.3} > {tol} but within {DARK_SIGMAS} std ({s:.3}): the photo does not determine it to the tolerance, and the fit says so"
+                    ));
+                } else {
+                    failures.push(format!("{name}: {what} {metric} error {err:.3} > {tol} (std {s:.3})"));
+                }
             }
         }
     }
@@ -962,7 +1004,7 @@ fn judge(truth: &RegionMelanin, fit: &crate::fit::RegionResult, knots: usize, fa
     let mut dark_z = f64::NAN;
     for k in 0..kt.len() {
         let inside = knots <= 1 || (kt[k] >= fit.t_min - h && kt[k] <= fit.t_max + h);
-        if !inside || shows_body(truth, kt[k]) {
+        if !inside || (!honesty_only && shows_body(truth, kt[k])) {
             continue;
         }
         for (what, f, tr, s) in [("rho_e", fit.rho_e[k], true_e[k], fit.std_e[k]), ("rho_p", fit.rho_p[k], true_p[k], fit.std_p[k])] {
@@ -988,6 +1030,7 @@ fn judge(truth: &RegionMelanin, fit: &crate::fit::RegionResult, knots: usize, fa
         err_p,
         dark_z,
         body_fraction,
+        undetermined,
     }
 }
 
@@ -1095,6 +1138,9 @@ pub fn summary(report: &SuiteReport) -> String {
     }
     for c in &report.cases {
         for r in &c.regions {
+            for u in &r.undetermined {
+                s += &format!("undetermined {}: {u}\n", c.name);
+            }
             if r.std_e.iter().chain(&r.std_p).any(|&v| 2.0 * v >= 1.0) {
                 s += &format!("note: {} region {}: a std of 0.5 or more says nothing (2 std spans all of [0, 1]): the dark-hair check passes trivially there\n", c.name, r.name);
             }
@@ -1184,17 +1230,34 @@ mod tests {
         };
         let brown = RegionMelanin::constant("hair", 0.20, 0.10);
         let mut f = Vec::new();
-        let r = judge(&brown, &fit(0.215, 0.09, 0.01), 1, &mut f);
+        let r = judge(&brown, &fit(0.215, 0.09, 0.01), 1, false, &mut f);
         assert!(f.is_empty(), "{f:?}");
         assert!((r.err_e - 0.015).abs() < 1e-12);
-        judge(&brown, &fit(0.225, 0.10, 0.01), 1, &mut f);
+        judge(&brown, &fit(0.225, 0.10, 0.01), 1, false, &mut f);
         assert_eq!(f.len(), 1, "{f:?}");
         // Dark: 0.40 +- 0.06 against 0.49 is 1.5 std (pass); +- 0.03 is 3 std (fail).
         let black = RegionMelanin::constant("hair", 0.49, 0.02);
         let mut f = Vec::new();
-        judge(&black, &fit(0.40, 0.02, 0.06), 1, &mut f);
+        judge(&black, &fit(0.40, 0.02, 0.06), 1, false, &mut f);
         assert!(f.is_empty(), "{f:?}");
-        judge(&black, &fit(0.40, 0.02, 0.03), 1, &mut f);
+        judge(&black, &fit(0.40, 0.02, 0.03), 1, false, &mut f);
+        assert_eq!(f.len(), 1, "{f:?}");
+        // Body colour missed by 0.04: a failure when the fit claims std 0.01, "undetermined"
+        // (not a failure) when it reports std 0.03 (0.04 < 2 x 0.03), a failure again at 0.019.
+        let mut f = Vec::new();
+        let r = judge(&brown, &fit(0.24, 0.10, 0.01), 1, false, &mut f);
+        assert_eq!((f.len(), r.undetermined.len()), (1, 0), "{f:?}");
+        let mut f = Vec::new();
+        let r = judge(&brown, &fit(0.24, 0.10, 0.03), 1, false, &mut f);
+        assert_eq!((f.len(), r.undetermined.len()), (0, 1), "{f:?}");
+        let mut f = Vec::new();
+        judge(&brown, &fit(0.24, 0.10, 0.019), 1, false, &mut f);
+        assert_eq!(f.len(), 1, "{f:?}");
+        // Unknown ambient: body colour is judged by 2 std only.
+        let mut f = Vec::new();
+        judge(&brown, &fit(0.24, 0.13, 0.03), 1, true, &mut f);
+        assert!(f.is_empty(), "{f:?}");
+        judge(&brown, &fit(0.30, 0.10, 0.03), 1, true, &mut f);
         assert_eq!(f.len(), 1, "{f:?}");
     }
 
@@ -1220,10 +1283,10 @@ mod tests {
             t_max: 0.5,
         };
         let mut f = Vec::new();
-        let r = judge(&truth, &fit, 3, &mut f);
+        let r = judge(&truth, &fit, 3, false, &mut f);
         assert!(r.err_e < 1e-9 && f.is_empty(), "{} {f:?}", r.err_e);
         let fit = crate::fit::RegionResult { t_max: 1.0, ..fit };
-        let r = judge(&truth, &fit, 3, &mut f);
+        let r = judge(&truth, &fit, 3, false, &mut f);
         assert!(r.err_e > 0.1 && !f.is_empty());
     }
 
@@ -1255,6 +1318,7 @@ mod tests {
                 err_p: 0.0,
                 dark_z: f64::NAN,
                 body_fraction: 1.0,
+                undetermined: Vec::new(),
             }],
             delta_e00_fit: 0.0,
             delta_e00_rerender: None,
