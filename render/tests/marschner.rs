@@ -1461,6 +1461,6 @@ fn residual_lobe_properties() {
     }
     for tr in [0.0, 30.0, 45.0, 60.0] {
         let a = furnace_direct(&on, deg(tr), 900, 240);
-        assert!(a >= 0.94 && a <= 1.002, "white albedo {a} at theta_r {tr} deg");
+        assert!((0.94..=1.002).contains(&a), "white albedo {a} at theta_r {tr} deg");
     }
 }
