@@ -1299,24 +1299,9 @@ fn diagnose_path_variants() {
         println!("swatch furnace, {label}: {:.3}", m[0]);
     }
     // Our renderer's own modes in the furnace.
-    let text = std::fs::read_to_string(scene_path("light_blonde"))
-        .unwrap()
-        .replace("\"eumelanin\": 0.07", "\"eumelanin\": 0.0")
-        .replace("\"pheomelanin\": 0.06", "\"pheomelanin\": 0.0");
-    let mut spec: serde_json::Value = serde_json::from_str(&text).unwrap();
-    spec["lights"] = serde_json::json!([]);
-    spec["ambient"] = serde_json::json!([1.0, 1.0, 1.0]);
-    let sf = SceneFile::parse(&spec.to_string(), &scene_path("light_blonde")).unwrap();
     for mode in [Mode::Path, Mode::Dual, Mode::Single] {
-        let (mut scene, mut s, _) = sf
-            .build(&Overrides {
-                mode: Some(mode),
-                spp: Some(16),
-                ..Overrides::default()
-            })
-            .unwrap();
+        let (scene, mut s) = furnace_crop_scene(|_| {}, mode);
         s.seed = settings.seed;
-        scene.camera = crop_camera(PATH_CROP);
         let m = render(&scene, &s).mean_rect(0, 0, 64, 64);
         println!("swatch furnace, our {} mode: {:.3}", mode.name(), m[0]);
     }
@@ -1391,6 +1376,29 @@ fn diagnose_fast_test_grid() {
     }
 }
 
+/// The light_blonde scene as a white furnace (no melanin, no sun, uniform radiance 1) on the
+/// 64 x 64 path crop at 16 spp, in `mode`, after `edit` of its JSON.
+fn furnace_crop_scene(edit: impl Fn(&mut serde_json::Value), mode: Mode) -> (RenderScene, RenderSettings) {
+    let text = std::fs::read_to_string(scene_path("light_blonde"))
+        .unwrap()
+        .replace("\"eumelanin\": 0.07", "\"eumelanin\": 0.0")
+        .replace("\"pheomelanin\": 0.06", "\"pheomelanin\": 0.0");
+    let mut spec: serde_json::Value = serde_json::from_str(&text).unwrap();
+    spec["lights"] = serde_json::json!([]);
+    spec["ambient"] = serde_json::json!([1.0, 1.0, 1.0]);
+    edit(&mut spec);
+    let sf = SceneFile::parse(&spec.to_string(), &scene_path("light_blonde")).unwrap();
+    let (mut scene, s, _) = sf
+        .build(&Overrides {
+            mode: Some(mode),
+            spp: Some(16),
+            ..Overrides::default()
+        })
+        .unwrap();
+    scene.camera = crop_camera(PATH_CROP);
+    (scene, s)
+}
+
 /// The swatch white furnace of our own modes (non-absorbing fibres of the light_blonde scene,
 /// no sun, uniform radiance 1, the 64 x 64 path crop) for fibre variants: Marschner's three
 /// lobes or with the residual p >= 3, and glint 0.5 or 1. `cargo test --release --test
@@ -1398,29 +1406,12 @@ fn diagnose_fast_test_grid() {
 #[test]
 #[ignore]
 fn diagnose_swatch_furnace() {
-    let text = std::fs::read_to_string(scene_path("light_blonde"))
-        .unwrap()
-        .replace("\"eumelanin\": 0.07", "\"eumelanin\": 0.0")
-        .replace("\"pheomelanin\": 0.06", "\"pheomelanin\": 0.0");
-    let base: serde_json::Value = serde_json::from_str(&text).unwrap();
     println!("| residual | glint | path | dual | single |\n| --- | --- | --- | --- | --- |");
     for (residual, glint) in [(false, 0.5), (true, 0.5), (false, 1.0), (true, 1.0)] {
-        let mut spec = base.clone();
-        spec["lights"] = serde_json::json!([]);
-        spec["ambient"] = serde_json::json!([1.0, 1.0, 1.0]);
-        spec["fiber"]["glint_scale"] = serde_json::json!(glint);
-        let sf = SceneFile::parse(&spec.to_string(), &scene_path("light_blonde")).unwrap();
         let mut row = format!("| {residual} | {glint} |");
         for mode in [Mode::Path, Mode::Dual, Mode::Single] {
-            let (mut scene, mut s, _) = sf
-                .build(&Overrides {
-                    mode: Some(mode),
-                    spp: Some(16),
-                    ..Overrides::default()
-                })
-                .unwrap();
+            let (mut scene, mut s) = furnace_crop_scene(|spec| spec["fiber"]["glint_scale"] = serde_json::json!(glint), mode);
             s.seed = 1;
-            scene.camera = crop_camera(PATH_CROP);
             let params = scene.shading.model.params;
             scene.shading = melanin_render::dual_scattering::DualScattering::new(
                 melanin_render::marschner::Marschner::with_residual(params, residual),
