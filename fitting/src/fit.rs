@@ -5,7 +5,7 @@
 use crate::binning::{needed_bins, observations, region_geometry, t_bins, BinSpec, RegionGeometry};
 use crate::objective::{knot_ts, ExposureModel, Layout, Objective, Physical, AMBIENT_PRIOR};
 use crate::photo::Photo;
-use crate::solver::solve;
+use crate::solver::{solve, solve_with, FitOptions};
 use crate::spec::{default_depth, region_pixels, Ambient, Depth, Exposure, FitSpec, Light, SpecError, Specular};
 use crate::surrogate::{build_ambient, build_tables_with_ambient, depth_weights, PixelPhysics, SurrogateConfig, Tables};
 use crate::uncertainty::{gauss_newton, rho_std};
@@ -54,6 +54,16 @@ pub struct ObservationReport {
     pub predicted: [f64; 3],
 }
 
+/// Where one random start of the solver ended ([`FitOptions::random_starts`]).
+#[derive(Clone, Debug)]
+pub struct StartEnd {
+    /// rho_e and rho_p at the knots, per region: [region][knot].
+    pub rho_e: Vec<Vec<f64>>,
+    pub rho_p: Vec<Vec<f64>>,
+    /// Its cost, and the cost of the answer (the best of all starts).
+    pub cost: f64,
+}
+
 /// Everything a fit produced; result.rs writes it as `melanin-fit/1`, compare.rs draws it.
 pub struct FitState {
     pub spec: FitSpec,
@@ -71,6 +81,14 @@ pub struct FitState {
     pub exposure_source: &'static str,
     /// Relative std of the exposure (0 when given).
     pub exposure_rel_std: f64,
+    /// "given" (spec `model.ambient` a number) or "fitted".
+    pub ambient_source: &'static str,
+    /// Std of ln(ambient) (0 when given): 0.1 is 10%.
+    pub ambient_log_std: f64,
+    /// End points of the random starts (empty unless asked for), and the cost of the answer.
+    pub random_starts: Vec<StartEnd>,
+    pub random_seed: u64,
+    pub best_cost: f64,
     /// Mean squared weighted residual of the data (1 = as good as the noise model expects).
     pub loss: f64,
     pub iterations: u64,
@@ -102,12 +120,25 @@ struct Prepared {
     pixels: Vec<(usize, usize)>,
 }
 
-/// Runs the fit. `progress(stage)` is called as each stage starts.
+/// Runs the fit with the default (deterministic) starts. `progress(stage)` is called as each
+/// stage starts.
 pub fn run_fit(
     spec: &FitSpec,
     photo: &Photo,
     physics: &dyn PixelPhysics,
     config: SurrogateConfig,
+    progress: &mut dyn FnMut(&str),
+) -> Result<FitState, FitError> {
+    run_fit_with(spec, photo, physics, config, FitOptions::default(), progress)
+}
+
+/// [`run_fit`] with solver options (seeded random starts, see solver.rs).
+pub fn run_fit_with(
+    spec: &FitSpec,
+    photo: &Photo,
+    physics: &dyn PixelPhysics,
+    config: SurrogateConfig,
+    opts: FitOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<FitState, FitError> {
     let t_all = Instant::now();
@@ -228,9 +259,21 @@ pub fn run_fit(
 
     progress("optimise");
     let obj = Objective::new(obs, &tables, layout.clone(), exposure_model, depth_for(light_dir), ambient0, specular0);
-    let sol = solve(&obj, &base_for(&obj), false);
+    let sol = solve_with(&obj, &base_for(&obj), false, opts);
     let ph = obj.physical(&sol.params);
-    stage("optimisation", &mut t, &mut times);
+    let random_starts: Vec<StartEnd> = sol
+        .random
+        .iter()
+        .map(|(p, c)| {
+            let q = obj.physical(p);
+            StartEnd { rho_e: q.rho_e, rho_p: q.rho_p, cost: *c }
+        })
+        .collect();
+    stage(
+        &if opts.random_starts > 0 { format!("optimisation ({} random starts)", opts.random_starts) } else { "optimisation".into() },
+        &mut t,
+        &mut times,
+    );
 
     progress("uncertainty");
     let unc = gauss_newton(&obj, &sol.params);
@@ -284,6 +327,19 @@ pub fn run_fit(
         ));
     }
     let exposure_rel_std = layout.exposure.map(|i| unc.std_q[i]).unwrap_or(0.0);
+    let ambient_log_std = layout.ambient.map(|i| unc.std_q[i]).unwrap_or(0.0);
+    // The ambient level is pinned only where the scene shows light that the key light cannot
+    // explain (shadowed hair, several strand directions, a card AND a given exposure); a flat
+    // swatch under one light mostly leaves it to its prior. Say so when the data did not
+    // narrow the prior at least by half.
+    if layout.ambient.is_some() && ambient_log_std > 0.5 * AMBIENT_PRIOR.1 {
+        warnings.push(format!(
+            "ambient unidentified: the photo hardly constrains the ambient level; it was fitted as {:.3} of the light (x/ {:.1} at 1 std) mostly from its prior ({} x/ 10); the melanin std includes that uncertainty; give `model.ambient` if the scene's ambient-to-key ratio is known",
+            ph.ambient,
+            ambient_log_std.exp(),
+            AMBIENT_PRIOR.0
+        ));
+    }
     stage("uncertainty", &mut t, &mut times);
 
     let pred = obj.predict(&ph);
@@ -387,6 +443,11 @@ pub fn run_fit(
         light_source,
         exposure_source,
         exposure_rel_std,
+        ambient_source: if layout.ambient.is_some() { "fitted" } else { "given" },
+        ambient_log_std,
+        random_starts,
+        random_seed: opts.seed,
+        best_cost: sol.cost,
         loss,
         iterations: sol.iterations,
         seconds: t_all.elapsed().as_secs_f64(),
@@ -412,6 +473,24 @@ fn prepare(spec: &FitSpec, photo: &Photo, px: &[crate::spec::RegionPixels], conf
                 "regions[{r}] (\"{}\"): too few usable pixels ({}) to fit",
                 spec.regions[r].name,
                 g.pixels.len()
+            )));
+        }
+        // A region whose pixels average to no light in some channel (an all-black photo, or a
+        // float file after a black-level subtraction gone wrong) carries no information about
+        // its melanin: refuse it rather than fit noise around zero.
+        let (mut sum, mut n) = ([0.0f64; 3], 0.0f64);
+        for bin in &b {
+            let m = bin.members.len() as f64;
+            for (a, v) in sum.iter_mut().zip(bin.mean) {
+                *a += v * m;
+            }
+            n += m;
+        }
+        let mean = sum.map(|v| v / n.max(1.0));
+        if mean.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err(FitError::Input(format!(
+                "regions[{r}] (\"{}\"): its pixels average to linear ({:.3e}, {:.3e}, {:.3e}), not above 0 in every channel: the photo shows no light from this hair (an all-black image, or negative values in a float file?)",
+                spec.regions[r].name, mean[0], mean[1], mean[2]
             )));
         }
         bins.extend(b);
@@ -441,8 +520,9 @@ impl FitState {
                     let mut v = (ph.specular - 1.0) * r_lobe * dw[0];
                     // As in Objective::response: no negative radiance.
                     for (j, w) in dw.iter().enumerate() {
-                        v += w * (light[j].eval(s[c]) + ph.ambient * self.tables.ambient[j].eval(s[c]));
+                        v += w * light[j].eval(s[c]);
                     }
+                    v += ph.ambient * self.tables.ambient.eval(s[c]);
                     ph.exposure[c] * v.max(0.0)
                 });
                 (p.index, v)
@@ -483,7 +563,7 @@ mod tests {
             let s = melanin_render::absorption::sigma_a_rho(rho_e(t), rho_p(t));
             let v = s.map(|sc| {
                 let l = &tabs.light[bin].as_ref().unwrap();
-                (0..cfg.layers).map(|j| dw[j] * (l[j].eval(sc) + 0.03 * tabs.ambient[j].eval(sc))).sum::<f64>() * x
+                ((0..cfg.layers).map(|j| dw[j] * l[j].eval(sc)).sum::<f64>() + 0.03 * tabs.ambient.eval(sc)) * x
             });
             for xx in 0..w {
                 // Strand texture: mean 1 over each 4 px period, so crop means are unbiased.

@@ -151,8 +151,6 @@ proptest! {
 /// prints the shortest round-trip representation, but without its `float_roundtrip` feature it
 /// parses with a fast algorithm that can be 1 ulp off).
 #[test]
-#[ignore = "BUG: Cargo.toml (workspace) serde_json lacks features = [\"float_roundtrip\"]: \
-            knot t = 0.11650132802645245 comes back from JSON as 0.11650132802645244"]
 fn curve_json_round_trip_is_exact() {
     let c = Curve::Linear(vec![(0.11650132802645245, 0.0)]);
     let back: Curve = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
@@ -173,10 +171,9 @@ fn curve_json_round_trip_is_exact() {
 /// A monotone cubic through knots that `validate` accepts, with two values 5e-324 apart:
 /// `monotone_tangents` divides a tangent by the subnormal secant (a = m/d overflows to inf), the
 /// Fritsch-Carlson limiter then computes 0 * inf = NaN, and the curve evaluates to NaN on both
-/// neighbouring intervals, so the strand's rho and sigma_a are NaN.
+/// neighbouring intervals, so the strand's rho and sigma_a are NaN. Fixed by the shared
+/// render/src/monotone.rs.
 #[test]
-#[ignore = "BUG: strand_melanin.rs monotone_tangents: Curve::MonotoneCubic([(0, 0), (0.5, 5e-324), \
-            (0.6, 1)]) validates but eval(0.25) and eval(0.55) are NaN (limiter 0 * inf)"]
 fn monotone_cubic_with_subnormal_steps_is_finite() {
     let c = Curve::MonotoneCubic(vec![(0.0, 0.0), (0.5, 5e-324), (0.6, 1.0)]);
     c.validate("c").unwrap();
@@ -382,11 +379,9 @@ fn extreme_strands_are_dropped_or_rejected_never_panic() {
 }
 
 /// `HairModel::validate` (the strict check) and `sanitize` should agree on what is renderable.
-/// A strand whose length overflows to inf (points at +-1e308) passes `validate` but `sanitize`
-/// drops it as degenerate, and its `t_at_points` is all zeros (t is undefined).
+/// A strand whose length overflows to inf (points at +-1e308) passed `validate` but `sanitize`
+/// drops it as degenerate, and its `t_at_points` is all zeros (t is undefined). Fixed.
 #[test]
-#[ignore = "BUG (minor): strands.rs HairModel::validate accepts a strand from (-1e308,)*3 to \
-            (1e308,)*3 whose length is inf (t_at_points all 0), which sanitize drops"]
 fn validate_agrees_with_sanitize_on_overflowing_length() {
     let s = Strand::new(vec![DVec3::splat(-1e308), DVec3::splat(1e308)], 0.05);
     assert_eq!(s.length(), f64::INFINITY);
@@ -399,13 +394,10 @@ fn validate_agrees_with_sanitize_on_overflowing_length() {
     );
 }
 
-/// `encode_hair` promises an Err for an invalid model, but writes a zero-length strand (which
-/// `HairModel::validate` rejects and `read_hair` then drops: the round trip fails with "no usable
-/// strand") and coordinates beyond f32::MAX (written as inf, which the reader drops).
+/// `encode_hair` promises an Err for an invalid model, but wrote a zero-length strand (which
+/// `HairModel::validate` rejects and `read_hair` then drops: the round trip failed with "no usable
+/// strand") and coordinates beyond f32::MAX (written as inf, which the reader drops). Fixed.
 #[test]
-#[ignore = "BUG: hair_file.rs encode_hair accepts a strand of 5 identical points (validate rejects \
-            it; re-reading gives Err \"no usable strand\") and writes f64 coordinates beyond \
-            f32::MAX as inf instead of an Err"]
 fn encode_hair_rejects_what_it_cannot_write() {
     for (what, pts) in [
         ("zero length", vec![DVec3::ONE; 5]),
@@ -575,38 +567,19 @@ fn one_strand_of_two_points() {
     .unwrap();
     assert_eq!((h.strands.len(), h.strands[0].points.len()), (1, 2));
     h.validate().unwrap();
-    for bad in [0usize, 10_000_001] {
-        assert!(swatch(&SwatchSpec {
-            strands: bad,
-            ..Default::default()
-        })
-        .is_err());
-        assert!(head(&HeadSpec {
-            strands: bad,
-            ..Default::default()
-        })
-        .is_err());
-    }
-    for bad in [0usize, 1, 65_537] {
-        assert!(swatch(&SwatchSpec {
-            points_per_strand: bad,
-            ..Default::default()
-        })
-        .is_err());
-        assert!(head(&HeadSpec {
-            points_per_strand: bad,
-            ..Default::default()
-        })
-        .is_err());
+    // (strands, points_per_strand) outside 1..=10^7 x 2..=65 536.
+    for (n, np) in [(0usize, 8usize), (10_000_001, 2), (4, 0), (4, 1), (4, 65_537)] {
+        let s = SwatchSpec { strands: n, points_per_strand: np, ..Default::default() };
+        let h = HeadSpec { strands: n, points_per_strand: np, ..Default::default() };
+        assert!(swatch(&s).is_err() && head(&h).is_err(), "{n} x {np} accepted");
     }
 }
 
 /// Huge counts must be rejected (or built): validate accepts 10^7 strands x 65 536 points, a
 /// model of 6.6e11 points (15.7 TB of DVec3), so `swatch` and `head` would abort the process on
-/// allocation failure instead of returning an Err. Only `validate` is called here.
+/// allocation failure instead of returning an Err. Only `validate` is called here. Fixed:
+/// generate::MAX_GENERATED_POINTS (10^8).
 #[test]
-#[ignore = "BUG: generate.rs SwatchSpec/HeadSpec::validate accept strands x points_per_strand up to \
-            6.6e11 points (15.7 TB); swatch()/head() then abort on allocation instead of an Err"]
 fn huge_generator_counts_are_rejected_up_front() {
     let budget_points: u64 = 1 << 30; // 24 GiB of DVec3: already more than this machine has.
     for (n, np) in [
@@ -640,11 +613,9 @@ fn huge_generator_counts_are_rejected_up_front() {
 }
 
 /// Specs at the edge of what `validate` accepts: a wavelength of f64::MIN_POSITIVE, a span of
-/// 1e-300 or 1e300, a root line of +-1e308. Each must give an Err or a renderable model.
+/// 1e-300 or 1e300, a root line of +-1e308. Each must give an Err or a renderable model. Fixed:
+/// the generators validate what they build.
 #[test]
-#[ignore = "BUG: generate.rs swatch() returns Ok with NaN/inf points or zero-length strands for \
-            specs SwatchSpec::validate accepts (wave_wavelength [MIN_POSITIVE; 2]: NaN; span 1e-300: \
-            all points equal; root_x [-1e308, 1e308]: inf); head() likewise for radii 1e-320"]
 fn swatch_at_the_edges_of_validate() {
     let d = SwatchSpec {
         strands: 3,
@@ -865,11 +836,8 @@ fn tfx_v3(n: u32, nv: u32, f: impl Fn(u32, u32) -> [f32; 3], uvs: Option<&[[f32;
 /// diagonal. The bounds used include the placeholder radius 1.0 the strands carry while being
 /// read (HairModel::bounds grows the box by each strand's radius), so the radius comes out
 /// 7.7x too large on a 0.3-unit model (a hairstyle in metres) and ~2 % too large on the
-/// ponytail.
+/// ponytail. Fixed: the box of the points alone.
 #[test]
-#[ignore = "BUG: tfx.rs apply_radius computes the default radius from model.bounds() while every \
-            strand still has the placeholder radius 1.0, so the box is 2 units too wide: a model \
-            in a 0.3-unit cube gets radius 5.2e-4 instead of 1.3e-4 x 0.52 = 6.75e-5"]
 fn tfx_default_radius_follows_the_points_bounds() {
     let b = tfx_v3(
         2,
@@ -889,11 +857,10 @@ fn tfx_default_radius_follows_the_points_bounds() {
 }
 
 /// A per-strand UV of NaN in a .tfx file is as invalid as one of 2.0 (which parse_tfx rejects
-/// with "outside [0, 1]"), but `sanitize` resets non-finite UVs to (0, 0) before that check, so
-/// the strand silently takes the region of the texture's top-left texel.
+/// with "outside [0, 1]"), but `sanitize` reset non-finite UVs to (0, 0) before that check, so
+/// the strand silently took the region of the texture's top-left texel. Fixed: UVs are checked
+/// before `sanitize`.
 #[test]
-#[ignore = "BUG: tfx.rs parse_tfx accepts a NaN per-strand UV and returns root_uv (0, 0) with no \
-            error or report entry (HairModel::sanitize resets it before the [0, 1] check)"]
 fn tfx_nan_strand_uv_is_an_error() {
     let pts = |i: u32, j: u32| [i as f32, -(j as f32), 0.0];
     let out = tfx_v3(2, 4, pts, Some(&[[2.0, 0.5], [0.25, 0.5]]));

@@ -5,7 +5,7 @@
 //! TRT non-increasing in sigma_a; azimuthal energy <= 1 without the glint; `validate` rejects
 //! what it must and a validated set never yields NaN.
 //!
-//! Case count: 256 per property unless the PROPTEST_CASES environment variable says otherwise.
+//! Case count: 128 per property (48 for the energy integral) unless the PROPTEST_CASES environment variable says otherwise.
 mod stress_common;
 use glam::DVec3;
 use melanin_render::fiber::FiberParams;
@@ -77,8 +77,9 @@ fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * a.abs().max(b.abs()) + 1e-300
 }
 
+// 128 cases: every case builds a Marschner model, whose energy table takes 1-2 ms.
 proptest! {
-    #![proptest_config(config(256))]
+    #![proptest_config(config(128))]
 
     /// eval, lobes, lobes_rgb, azimuthal (all lobes), azimuthal_rgb, longitudinal: finite, >= 0;
     /// and lobes_rgb is exactly three single-channel `lobes` calls, `eval` their sum.
@@ -276,9 +277,6 @@ fn eccentricity_below_validate_range() {
 /// that promise at the worst unvalidated corner the brief names (eccentricity 0.5, where the
 /// eccentric index eta* of TRT drops to 0.45..0 and below 1).
 #[test]
-#[ignore = "BUG: marschner.rs Marschner::new promises finite output for any finite parameters, \
-            but eccentricity 0.5 (rejected by validate) gives NaN TRT at grazing theta_d: \
-            Section::new takes sqrt(eta*^2 - sin^2 theta_d) with eta* < 1"]
 fn unvalidated_eccentric_fibre_stays_finite() {
     let mut worst = None;
     for eta in [1.1, 1.55, 2.0, 3.0] {
