@@ -92,12 +92,17 @@ const CROPS: [Crop; 4] = [
 ///   fibre model on our geometry (exit hits inside overlapping fibres x 0.88, unexplained x
 ///   0.81): 0.35-0.57 measured, bound 0.28.
 ///
+/// Since issue 3 (rays from the surface entry point, the residual lobe p >= 3) the measured ratios
+/// are light_blonde centre 0.43 / 0.48 / 0.58, medium_brown centre 0.82 / 0.86 / 0.87, ombre root
+/// 0.84 / 0.85 / 0.85, ombre tip 0.57 / 0.65 / 0.79 (before: 0.35-0.46, 0.60-0.63, 0.63,
+/// 0.44-0.57), and the lower bounds were raised to 0.36, 0.72, 0.72, 0.48.
+///
 /// What the bounds catch: an irradiance off by pi either way (light crop 0.11 or 1.1 x pi),
 /// sigma_a per diameter instead of radius (light crop 0.24, measured), a flipped t map (the
 /// ombre orderings below). What they do not catch: the cos(theta_i) factor (+-12% here); that
 /// one is checked by the Chiang reference tracer (same E x eval convention as Cycles, medium
 /// brown within 3% of Cycles) and analytically in the README.
-const ENVELOPE: [(f64, f64); 4] = [(0.28, 1.15), (0.45, 1.15), (0.45, 1.15), (0.28, 1.15)];
+const ENVELOPE: [(f64, f64); 4] = [(0.36, 1.15), (0.72, 1.15), (0.72, 1.15), (0.48, 1.15)];
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -1294,24 +1299,9 @@ fn diagnose_path_variants() {
         println!("swatch furnace, {label}: {:.3}", m[0]);
     }
     // Our renderer's own modes in the furnace.
-    let text = std::fs::read_to_string(scene_path("light_blonde"))
-        .unwrap()
-        .replace("\"eumelanin\": 0.07", "\"eumelanin\": 0.0")
-        .replace("\"pheomelanin\": 0.06", "\"pheomelanin\": 0.0");
-    let mut spec: serde_json::Value = serde_json::from_str(&text).unwrap();
-    spec["lights"] = serde_json::json!([]);
-    spec["ambient"] = serde_json::json!([1.0, 1.0, 1.0]);
-    let sf = SceneFile::parse(&spec.to_string(), &scene_path("light_blonde")).unwrap();
     for mode in [Mode::Path, Mode::Dual, Mode::Single] {
-        let (mut scene, mut s, _) = sf
-            .build(&Overrides {
-                mode: Some(mode),
-                spp: Some(16),
-                ..Overrides::default()
-            })
-            .unwrap();
+        let (scene, mut s) = furnace_crop_scene(|_| {}, mode);
         s.seed = settings.seed;
-        scene.camera = crop_camera(PATH_CROP);
         let m = render(&scene, &s).mean_rect(0, 0, 64, 64);
         println!("swatch furnace, our {} mode: {:.3}", mode.name(), m[0]);
     }
@@ -1383,5 +1373,52 @@ fn diagnose_fast_test_grid() {
                 r[2]
             );
         }
+    }
+}
+
+/// The light_blonde scene as a white furnace (no melanin, no sun, uniform radiance 1) on the
+/// 64 x 64 path crop at 16 spp, in `mode`, after `edit` of its JSON.
+fn furnace_crop_scene(edit: impl Fn(&mut serde_json::Value), mode: Mode) -> (RenderScene, RenderSettings) {
+    let text = std::fs::read_to_string(scene_path("light_blonde"))
+        .unwrap()
+        .replace("\"eumelanin\": 0.07", "\"eumelanin\": 0.0")
+        .replace("\"pheomelanin\": 0.06", "\"pheomelanin\": 0.0");
+    let mut spec: serde_json::Value = serde_json::from_str(&text).unwrap();
+    spec["lights"] = serde_json::json!([]);
+    spec["ambient"] = serde_json::json!([1.0, 1.0, 1.0]);
+    edit(&mut spec);
+    let sf = SceneFile::parse(&spec.to_string(), &scene_path("light_blonde")).unwrap();
+    let (mut scene, s, _) = sf
+        .build(&Overrides {
+            mode: Some(mode),
+            spp: Some(16),
+            ..Overrides::default()
+        })
+        .unwrap();
+    scene.camera = crop_camera(PATH_CROP);
+    (scene, s)
+}
+
+/// The swatch white furnace of our own modes (non-absorbing fibres of the light_blonde scene,
+/// no sun, uniform radiance 1, the 64 x 64 path crop) for fibre variants: Marschner's three
+/// lobes or with the residual p >= 3, and glint 0.5 or 1. `cargo test --release --test
+/// cycles_forward diagnose_swatch_furnace -- --ignored --nocapture` (~1 min).
+#[test]
+#[ignore]
+fn diagnose_swatch_furnace() {
+    println!("| residual | glint | path | dual | single |\n| --- | --- | --- | --- | --- |");
+    for (residual, glint) in [(false, 0.5), (true, 0.5), (false, 1.0), (true, 1.0)] {
+        let mut row = format!("| {residual} | {glint} |");
+        for mode in [Mode::Path, Mode::Dual, Mode::Single] {
+            let (mut scene, mut s) = furnace_crop_scene(|spec| spec["fiber"]["glint_scale"] = serde_json::json!(glint), mode);
+            s.seed = 1;
+            let params = scene.shading.model.params;
+            scene.shading = melanin_render::dual_scattering::DualScattering::new(
+                melanin_render::marschner::Marschner::with_residual(params, residual),
+            );
+            let m = render(&scene, &s).mean_rect(0, 0, 64, 64);
+            row.push_str(&format!(" {:.3} |", m[0]));
+        }
+        println!("{row}");
     }
 }
