@@ -989,7 +989,9 @@ fn judge(truth: &RegionMelanin, fit: &crate::fit::RegionResult, knots: usize, ho
                 }
                 // The fitter's own std over the observed knots (RMS for curves).
                 let s = (std.iter().map(|v| v * v).sum::<f64>() / std.len().max(1) as f64).sqrt();
-                if s > tol && err <= DARK_SIGMAS * s {
+                // A std of 0.5 or more spans all of [0, 1] at 2 std: that is a failed fit of
+                // body colour, not an honest "cannot tell".
+                if s > tol && s < 0.5 && err <= DARK_SIGMAS * s {
                     undetermined.push(format!(
                         "{name}: {what} {metric} error {err:.3} > {tol} but within {DARK_SIGMAS} std ({s:.3}): the photo does not determine it to the tolerance, and the fit says so"
                     ));
@@ -1252,6 +1254,10 @@ mod tests {
         assert_eq!((f.len(), r.undetermined.len()), (0, 1), "{f:?}");
         let mut f = Vec::new();
         judge(&brown, &fit(0.24, 0.10, 0.019), 1, false, &mut f);
+        assert_eq!(f.len(), 1, "{f:?}");
+        // A body-colour std of 0.5 or more is no information: a failure, not "undetermined".
+        let mut f = Vec::new();
+        judge(&brown, &fit(0.60, 0.10, 0.6), 1, false, &mut f);
         assert_eq!(f.len(), 1, "{f:?}");
         // Unknown ambient: body colour is judged by 2 std only.
         let mut f = Vec::new();
