@@ -479,7 +479,11 @@ pub fn run_suite(suite: Suite, opts: &RegressOptions, progress: &mut dyn FnMut(u
 }
 
 /// Cases that differ only in their (constant) melanin: the darkness ladder of the std check.
-pub const LADDER: [&str; 8] = ["near_white", "blonde", "brown", "dark_brown", "black", "q_blonde", "q_brown", "q_black"];
+/// near_white (rho_e 0.02) is not on it: there the std of rho grows again toward rho = 0 for a
+/// reason unrelated to darkness (rho = sqrt(c / 33) has an infinite slope at c = 0, so a given
+/// std of the concentration c is a large std of rho; uncertainty.rs), measured 0.026 against
+/// blonde's 0.011.
+pub const LADDER: [&str; 7] = ["blonde", "brown", "dark_brown", "black", "q_blonde", "q_brown", "q_black"];
 /// Slack of the std ladder: a darker case's std may fall below a lighter one's by this much.
 pub const LADDER_SLACK: f64 = 0.005;
 
