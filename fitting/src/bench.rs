@@ -31,17 +31,17 @@
 use crate::fit::{run_fit, FitState};
 use crate::photo::Photo;
 use crate::physics::RenderPhysics;
-use crate::plan::{curve_at, plan_fit, CutPhysics, FitPlanOptions, DEEP_CUT};
+use crate::plan::{curve_at, FitPlanOptions, PlannedFit, DEEP_CUT};
 use crate::regress::{self, Case, ExposureKind, Format, Hair};
 use crate::spec::FitSpec;
-use crate::surrogate::{PixelPhysics, SurrogateConfig};
+use crate::surrogate::SurrogateConfig;
 use melanin_render::dual_scattering::TableResolution;
 use melanin_render::fiber::FiberParams;
 use melanin_render::integrator::{self, FibreCount, RenderOutput};
 use melanin_render::planner::{self, Cull, PlanOptions, RenderPlan, Term};
 use melanin_render::scene::{Overrides, SceneFile};
 use melanin_render::strand_melanin::{Curve, RegionMelanin};
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -62,21 +62,26 @@ pub struct BenchOptions {
 }
 
 /// One setting's time and error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Row {
     /// "render" or "fit".
+    #[serde(deserialize_with = "static_str")]
     pub side: &'static str,
     /// The scene or photo.
     pub scene: String,
     /// What is varied: "spp", "table", "terms", ...
+    #[serde(deserialize_with = "static_str")]
     pub family: &'static str,
     pub setting: String,
     /// Median wall seconds, and every run.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub seconds: f64,
     pub runs: Vec<f64>,
     /// Against the most accurate setting: mean Delta E00 (render) or largest |rho| (fit).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub error: f64,
     /// "dE00" or "rho".
+    #[serde(deserialize_with = "static_str")]
     pub unit: &'static str,
     /// Fits: largest |rho - truth| over the observed t.
     pub error_truth: Option<f64>,
@@ -87,22 +92,32 @@ pub struct Row {
 }
 
 /// One skip's measured saving and error.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct SkipRow {
+    #[serde(deserialize_with = "static_str")]
     pub side: &'static str,
     pub skip: String,
     pub scene: String,
-    /// The planner's decision on this scene ("skip", "keep") and its estimate of the share.
+    /// The planner's decision on this scene ("skip", "keep", "negligible, kept") and its
+    /// estimate of the share of the mean radiance (culling: of the strands).
     pub planner: String,
     pub estimate: Option<f64>,
+    /// The planner's estimate of the saving, as a fraction of the render time.
+    pub estimated_saving: Option<f64>,
     /// Median seconds without and with the skip.
     pub seconds_without: Option<f64>,
     pub seconds_with: Option<f64>,
     pub saved_seconds: Option<f64>,
     pub saved_percent: Option<f64>,
     /// Delta E00 (render) or largest |rho| (fit) between the runs with and without the skip.
+    #[serde(deserialize_with = "f64_or_nan")]
     pub error_added: f64,
+    #[serde(deserialize_with = "static_str")]
     pub unit: &'static str,
+    /// Render: measured relative change of the hair's mean radiance (largest channel), the
+    /// quantity the planner's bound limits, and that bound (culling: 0).
+    pub radiance_change: Option<f64>,
+    pub bound: Option<f64>,
     /// Fits: largest |rho - truth| without and with the skip, and the added error in units of
     /// the std the fit without the skip reports (largest over the knots).
     pub truth_without: Option<f64>,
@@ -112,8 +127,9 @@ pub struct SkipRow {
 }
 
 /// The bench report (JSON).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BenchReport {
+    #[serde(deserialize_with = "static_str")]
     pub schema: &'static str,
     pub quick: bool,
     pub repeats: usize,
@@ -123,7 +139,36 @@ pub struct BenchReport {
     /// The planners' explanations per scene.
     pub plans: Vec<(String, String)>,
     pub notes: Vec<String>,
+    #[serde(deserialize_with = "f64_or_nan")]
     pub total_seconds: f64,
+}
+
+/// The report's few fixed words (sides, families, units, the schema) as static strings; any
+/// other word in a hand-edited report is leaked (a one-shot CLI reading one file).
+fn static_str<'de, D: Deserializer<'de>>(d: D) -> Result<&'static str, D::Error> {
+    const KNOWN: [&str; 18] = [
+        "render", "fit", "dE00", "rho", SCHEMA, "reference", "default", "spp", "table", "shadows", "ambient", "resolution", "terms", "cull", "plan",
+        "surrogate", "downsample", "skip",
+    ];
+    let s = String::deserialize(d)?;
+    Ok(KNOWN.iter().find(|&&k| k == s).copied().unwrap_or_else(|| Box::leak(s.into_boxed_str())))
+}
+
+/// JSON writes NaN as null: read it back as NaN.
+fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Reads a report written by [`write_report`] (to re-print its tables or re-draw its plot).
+pub fn read_report(path: &Path) -> Result<BenchReport, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    // The report's static words borrow from the text: kept for the process (one file, once).
+    let text: &'static str = Box::leak(text.into_boxed_str());
+    let rep: BenchReport = serde_json::from_str(text).map_err(|e| format!("{}: not a {SCHEMA} report: {e}", path.display()))?;
+    if rep.schema != SCHEMA {
+        return Err(format!("{}: schema {:?}, expected {SCHEMA}", path.display(), rep.schema));
+    }
+    Ok(rep)
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -241,6 +286,25 @@ fn upsample(px: &[[f64; 3]], w: usize, h: usize, f: usize) -> Vec<[f64; 3]> {
     out
 }
 
+/// Relative change of the mean radiance over the pixels with coverage >= 0.5 from `a` to `b`
+/// (largest channel): what the planner's bound limits.
+fn mean_change(a: &[[f64; 3]], b: &[[f64; 3]], coverage: &[f64]) -> f64 {
+    let (mut ma, mut mb, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
+    for i in 0..a.len().min(b.len()).min(coverage.len()) {
+        if coverage[i] >= 0.5 {
+            for c in 0..3 {
+                ma[c] += a[i][c];
+                mb[c] += b[i][c];
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return f64::NAN;
+    }
+    (0..3).filter(|&c| ma[c] > 0.0).map(|c| (mb[c] - ma[c]).abs() / ma[c]).fold(0.0, f64::max)
+}
+
 /// Exposure of the comparison: the hair's 99th percentile at 0.8 (the regression photos').
 fn display_gain(out: &RenderOutput) -> f64 {
     let mut v: Vec<f64> = out.image.pixels.iter().zip(&out.coverage).filter(|(_, &c)| c >= 0.5).map(|(p, _)| p[0].max(p[1]).max(p[2])).collect();
@@ -271,6 +335,7 @@ fn bench_case(name: &'static str, what: &'static str, rho: (f64, f64), quick: bo
         noise: true,
         exposure: ExposureKind::Card,
         light_auto: false,
+        ambient_known: true,
         knots: 1,
         size: if quick { 96 } else { 192 },
         spp: 16,
@@ -378,18 +443,10 @@ fn run_fit_setting(v: &FSet, repeats: usize) -> FitRun {
             match &v.plan {
                 None => Ok((run_fit(&spec, &photo, &physics, v.config, &mut |_| {}).map_err(|e| e.to_string())?, None)),
                 Some(o) => {
-                    let plan = plan_fit(&spec, &photo, o)?;
-                    let cut;
-                    let ph: &dyn PixelPhysics = match plan.deep_cut {
-                        Some(eps) => {
-                            cut = CutPhysics { inner: &physics, eps };
-                            &cut
-                        }
-                        None => &physics,
-                    };
-                    let mut st = run_fit(&plan.spec, &photo, ph, v.config, &mut |_| {}).map_err(|e| e.to_string())?;
-                    plan.map_back(&mut st);
-                    Ok((st, Some(plan.explain())))
+                    let planned = PlannedFit::new(&spec, &photo, &physics, o)?;
+                    let mut st = run_fit(planned.spec(), &photo, planned.physics(), v.config, &mut |_| {}).map_err(|e| e.to_string())?;
+                    planned.finish(&mut st);
+                    Ok((st, Some(planned.plan.explain())))
                 }
             }
         })();
@@ -549,9 +606,13 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     // ---------------- render ----------------
     let front_case = bench_case("front", "brown swatch (0.20, 0.10), front light, ambient", (0.20, 0.10), q);
     let dark_case = bench_case("dark", "black swatch (0.49, 0.02), front light, ambient", (0.49, 0.02), q);
+    // A studio shot of black hair against a black backdrop: the environment is 0.05% of the
+    // key light, so the planner skips it.
+    let studio_case = Case { ambient: 0.0005, ..bench_case("dark studio", "black swatch (0.49, 0.02), front light, ambient 0.05% of the light", (0.49, 0.02), q) };
     let scenes = [
         RenderScene3 { name: "front", what: front_case.what, sf: bench_scene(&front_case, &root.join("front"), &opts.data_dir)?, size: front_case.size },
         RenderScene3 { name: "dark", what: dark_case.what, sf: bench_scene(&dark_case, &root.join("dark"), &opts.data_dir)?, size: dark_case.size },
+        RenderScene3 { name: "dark studio", what: studio_case.what, sf: bench_scene(&studio_case, &root.join("dark_studio"), &opts.data_dir)?, size: studio_case.size },
         RenderScene3 {
             name: "head zoom",
             what: "generated head, 20000 strands (quick: 6000), camera zoomed on the side, no ambient",
@@ -613,9 +674,13 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         let ov = Overrides { mode: None, spp: Some(def_spp), width: Some(sc.size), height: Some(sc.size) };
         let planned = planner::build_planned(&sc.sf, &ov, &PlanOptions { bound: opts.bound, ..PlanOptions::default() }, false).map_err(|e| e.to_string())?;
         plans.push((format!("render {} ({})", sc.name, sc.what), planned.plan.explain()));
-        let decision = |t: Term| -> (String, Option<f64>) {
-            planned.plan.terms.iter().find(|d| d.term == t).map_or(("-".into(), None), |d| {
-                (if d.skip { "skip" } else { "keep" }.into(), Some(d.share.iter().copied().fold(0.0, f64::max)))
+        let decision = |t: Term| -> (String, Option<f64>, Option<f64>) {
+            planned.plan.terms.iter().find(|d| d.term == t).map_or(("-".into(), None, None), |d| {
+                (
+                    if d.skip { "skip" } else if d.negligible { "negligible, kept" } else { "keep" }.into(),
+                    Some(d.share.iter().copied().fold(0.0, f64::max)),
+                    Some(d.saving),
+                )
             })
         };
         let t_def = median(def_runs);
@@ -636,13 +701,17 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                 detail: r.detail.clone(),
             });
             let added = regress::image_delta_e(&rdef.out.image.pixels, &full_res(&r.out, v.scale), &cov, gain);
+            let change = mean_change(&rdef.out.image.pixels, &full_res(&r.out, v.scale), &cov);
             let saved = paired_saving(def_runs, runs);
-            let skip = |skip: String, planner: String, estimate: Option<f64>, note: String| SkipRow {
+            let skip = |skip: String, planner: String, estimate: Option<f64>, estimated_saving: Option<f64>, bound: Option<f64>, note: String| SkipRow {
                 side: "render",
                 skip,
                 scene: sc.name.into(),
                 planner,
                 estimate,
+                estimated_saving,
+                radiance_change: Some(change),
+                bound,
                 seconds_without: Some(t_def),
                 seconds_with: Some(secs),
                 saved_seconds: Some(saved),
@@ -654,22 +723,25 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                 error_in_std: None,
                 note,
             };
+            let bound = Some(opts.bound);
             match v.family {
                 "terms" => {
                     let t = v.off[0];
-                    let (dec, est) = decision(t);
+                    let (dec, est, es) = decision(t);
                     let note = match t {
                         Term::Global => "applied as d_f = 0: its terms are not evaluated, but shadow rays still count crossings (a hook would use any-hit rays)".to_string(),
                         Term::Backscatter => "applied as d_b = 0".to_string(),
                         _ => "ambient = 0: no ambient density grids, no ambient shading".to_string(),
                     };
-                    skips.push(skip(t.name().into(), dec, est, note));
+                    skips.push(skip(t.name().into(), dec, est, es, bound, note));
                 }
                 "cull" if v.cull == Cull::IgnoreAmbient => {
                     skips.push(skip(
                         "strands outside the view, ambient occlusion ignored".into(),
                         "refused".into(),
                         None,
+                        None,
+                        Some(0.0),
                         format!("not a planner option: with an ambient environment the planner keeps every strand; this row measures why ({})", r.detail),
                     ));
                 }
@@ -685,7 +757,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                     skips.push(skip(
                         "strands outside the view (frustum culling)".into(),
                         if culled > 0 { "skip".into() } else { "keep".into() },
-                        c.map(|c| c.culled as f64 / (c.kept + c.culled) as f64),
+                        c.map(|c| c.fraction()),
+                        c.map(|c| if c.culled > 0 { c.estimated_saving() } else { 0.0 }),
+                        Some(0.0),
                         note,
                     ));
                 }
@@ -704,7 +778,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                         "the planner's whole plan".into(),
                         if skipped.is_empty() { "nothing to skip".into() } else { skipped.join("+") },
                         p.map(|p| p.skipped_share),
-                        "includes the planning (probe rays, culling test); TT/TRT skips are decided but not applied".into(),
+                        p.map(|p| p.estimated_saving),
+                        bound,
+                        "the render `melanin render --plan` makes, including the planning (probe rays, culling test)".into(),
                     ));
                 }
                 _ => {}
@@ -723,7 +799,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             }
             for (t, l) in [(Term::DirectTT, 1usize), (Term::DirectTRT, 2usize)] {
                 let img: Vec<[f64; 3]> = rdef.out.image.pixels.iter().zip(&split.lobes[l]).map(|(p, s)| [0, 1, 2].map(|c| p[c] - s[c])).collect();
-                let (dec, est) = decision(t);
+                let (dec, est, _) = decision(t);
                 rows.push(Row {
                     side: "render",
                     scene: sc.name.into(),
@@ -744,6 +820,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                     scene: sc.name.into(),
                     planner: dec,
                     estimate: est,
+                    estimated_saving: None,
+                    radiance_change: Some(mean_change(&rdef.out.image.pixels, &img, &cov)),
+                    bound: Some(opts.bound),
                     seconds_without: Some(t_def),
                     seconds_with: None,
                     saved_seconds: None,
@@ -845,7 +924,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     }
 
     // Fit skips, each against the same fit without it.
-    let fit_skip = |name: &str, scene: &str, truth: &[RegionMelanin], without: &FSet, with: &FSet, skips: &mut Vec<SkipRow>, plans: &mut Vec<(String, String)>, note: String| {
+    // `planner`: what the default fit plan (`melanin fit --explain`) decides.
+    let fit_skip = |name: &str, scene: &str, planner: &str, truth: &[RegionMelanin], without: &FSet, with: &FSet, skips: &mut Vec<SkipRow>, plans: &mut Vec<(String, String)>, note: String| {
         let mut ab = run_fit_rounds(&[without, with], reps).into_iter();
         let (a, b) = (ab.next().expect("run"), ab.next().expect("run"));
         if let Some(t) = &b.plan_text {
@@ -867,8 +947,11 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             side: "fit",
             skip: name.into(),
             scene: scene.into(),
-            planner: if b.plan_text.is_some() { "skip".into() } else { "-".into() },
+            planner: planner.into(),
             estimate: None,
+            estimated_saving: None,
+            radiance_change: None,
+            bound: None,
             seconds_without: a.state.is_ok().then_some(ta),
             seconds_with: b.state.is_ok().then_some(tb),
             saved_seconds: both.then_some(saved),
@@ -898,6 +981,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "knots outside the observed t-range",
         "ombre, crop of the upper 45%, 4 knots",
+        "skip",
         &fit_case.regions,
         &pa,
         &pb,
@@ -939,6 +1023,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "regions with no pixels",
         "ombre + a region over a clipped patch",
+        "skip",
         &fit_case.regions,
         &ea,
         &eb,
@@ -953,6 +1038,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "global multiple scattering of dark hair (surrogate deep layers)",
         "ombre (rho_e 0.22 -> 0.04)",
+        "kept (no saving)",
         &fit_case.regions,
         &ca,
         &cb,
@@ -972,6 +1058,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     fit_skip(
         "global multiple scattering of dark hair (surrogate deep layers)",
         "black (rho_e 0.49)",
+        "kept (no saving)",
         &black_case.regions,
         &ba,
         &bb,
@@ -985,6 +1072,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         scene: "-".into(),
         planner: "-".into(),
         estimate: None,
+        estimated_saving: None,
+        radiance_change: None,
+        bound: None,
         seconds_without: None,
         seconds_with: None,
         saved_seconds: None,
@@ -1007,66 +1097,149 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
     Ok(BenchReport { schema: SCHEMA, quick: q, repeats: reps, bound: opts.bound, rows, skips, plans, notes, total_seconds: 0.0 })
 }
 
-/// The Pareto table (stdout): every setting sorted by time per side and scene, Pareto rows
-/// marked, then the skips.
-pub fn table(rep: &BenchReport) -> String {
-    let mut s = String::new();
+/// The rows of each (side, scene) table sorted by time: (title, header, rows).
+fn pareto_cells(rep: &BenchReport) -> Vec<(String, Vec<String>, Vec<Vec<String>>)> {
     let mut keys: Vec<(&str, String)> = Vec::new();
     for r in &rep.rows {
         if !keys.iter().any(|k| k.0 == r.side && k.1 == r.scene) {
             keys.push((r.side, r.scene.clone()));
         }
     }
+    let mut out = Vec::new();
     for (side, scene) in keys {
         let mut v: Vec<&Row> = rep.rows.iter().filter(|r| r.side == side && r.scene == scene).collect();
         v.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
         let unit = v[0].unit;
-        s += &format!(
-            "\n{side} / {scene}: time (median of {}) vs error against the reference ({})\n",
+        let title = format!(
+            "{side} / {scene}: wall seconds (median of {}) vs error against the reference ({})",
             rep.repeats,
-            if unit == "dE00" { "mean Delta E00 over hair" } else { "largest |rho| difference over the observed t" }
+            if unit == "dE00" { "mean Delta E00 over the hair" } else { "largest |rho| difference over the observed t" }
         );
-        s += &format!("  {:<3} {:<62} {:>10} {:>9}{}\n", "", "setting", "seconds", unit, if unit == "rho" { format!(" {:>9}", "vs truth") } else { String::new() });
-        for r in v {
-            s += &format!(
-                "  {:<3} {:<62} {:>10} {:>9}{}\n",
-                if r.reference { "ref" } else if r.pareto { "*" } else { "" },
-                r.setting,
-                if r.runs.is_empty() { "(=default)".to_string() } else { format!("{:.3}", r.seconds) },
-                if r.error.is_nan() { "-".into() } else if unit == "rho" { format!("{:.4}", r.error) } else { format!("{:.3}", r.error) },
-                r.error_truth.map_or(String::new(), |e| format!(" {e:>9.4}"))
-            );
+        let mut head: Vec<String> = ["", "setting", "seconds", unit].iter().map(|s| s.to_string()).collect();
+        if unit == "rho" {
+            head.push("vs truth".into());
+        }
+        let rows = v
+            .iter()
+            .map(|r| {
+                let mut c = vec![
+                    if r.reference { "ref" } else if r.pareto { "*" } else { "" }.to_string(),
+                    r.setting.clone(),
+                    if r.runs.is_empty() { "(=default)".to_string() } else { format!("{:.3}", r.seconds) },
+                    if r.error.is_nan() { "-".into() } else if unit == "rho" { format!("{:.4}", r.error) } else { format!("{:.3}", r.error) },
+                ];
+                if unit == "rho" {
+                    c.push(r.error_truth.map_or("-".into(), |e| format!("{e:.4}")));
+                }
+                c
+            })
+            .collect();
+        out.push((title, head, rows));
+    }
+    out
+}
+
+/// The per-skip table: header and rows.
+fn skip_cells(rep: &BenchReport) -> (Vec<String>, Vec<Vec<String>>) {
+    let head = [
+        "side", "skip", "scene", "planner", "share", "est. saving", "saved s", "saved", "error added", "mean change", "bound", "in std", "fit vs truth without -> with",
+    ];
+    let pct = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |e| if e.is_nan() { "-".into() } else { format!("{:.*}%", d, 100.0 * e) });
+    let rows = rep
+        .skips
+        .iter()
+        .map(|k| {
+            vec![
+                k.side.to_string(),
+                k.skip.clone(),
+                k.scene.clone(),
+                k.planner.clone(),
+                pct(k.estimate, 2),
+                pct(k.estimated_saving, 0),
+                k.saved_seconds.map_or("n/a".into(), |v| format!("{v:.3}")),
+                k.saved_percent.map_or("n/a".into(), |v| format!("{v:.0}%")),
+                if k.error_added.is_nan() { "-".into() } else if k.unit == "rho" { format!("{:.4} rho", k.error_added) } else { format!("{:.3} dE", k.error_added) },
+                pct(k.radiance_change, 2),
+                pct(k.bound, 1),
+                k.error_in_std.map_or("-".into(), |v| format!("{v:.2}")),
+                match (k.truth_without, k.truth_with) {
+                    (Some(a), Some(b)) => format!("{a:.4} -> {b:.4}"),
+                    (None, Some(b)) => format!("(fails) -> {b:.4}"),
+                    _ => "-".into(),
+                },
+            ]
+        })
+        .collect();
+    (head.iter().map(|s| s.to_string()).collect(), rows)
+}
+
+/// Aligned plain-text columns (numbers right-aligned from column `right_from`).
+fn aligned(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String {
+    let mut w: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
+    for r in rows {
+        for (i, c) in r.iter().enumerate() {
+            w[i] = w[i].max(c.chars().count());
         }
     }
-    s += "\n  * = Pareto-optimal (no other setting is both faster and more accurate)\n";
-    s += &format!("\nskips (planner bound {:.1}% of the mean radiance): measured saving and added error against the same run without the skip\n", 100.0 * rep.bound);
-    s += &format!(
-        "  {:<6} {:<44} {:<38} {:<14} {:>8} {:>8} {:>6} {:>9} {:>7}  {}\n",
-        "side", "skip", "scene", "planner", "share", "saved s", "saved", "error", "in std", "fit vs truth without -> with"
-    );
-    for k in &rep.skips {
-        s += &format!(
-            "  {:<6} {:<44} {:<38} {:<14} {:>8} {:>8} {:>6} {:>9} {:>7}  {}\n",
-            k.side,
-            k.skip,
-            k.scene,
-            k.planner,
-            k.estimate.map_or("-".into(), |e| format!("{:.2}%", 100.0 * e)),
-            k.saved_seconds.map_or("n/a".into(), |v| format!("{v:.3}")),
-            k.saved_percent.map_or("n/a".into(), |v| format!("{v:.0}%")),
-            if k.error_added.is_nan() { "-".into() } else if k.unit == "rho" { format!("{:.4}", k.error_added) } else { format!("{:.3} dE", k.error_added) },
-            k.error_in_std.map_or(String::new(), |v| format!("{v:.2}")),
-            match (k.truth_without, k.truth_with) {
-                (Some(a), Some(b)) => format!("{a:.4} -> {b:.4}"),
-                (None, Some(b)) => format!("(fails) -> {b:.4}"),
-                _ => String::new(),
+    let line = |cells: &[String]| -> String {
+        let mut l = String::from("  ");
+        for (i, c) in cells.iter().enumerate() {
+            let pad = " ".repeat(w[i] - c.chars().count());
+            if left.contains(&i) {
+                l += &format!("{c}{pad}  ");
+            } else {
+                l += &format!("{pad}{c}  ");
             }
-        );
+        }
+        l.trim_end().to_string() + "\n"
+    };
+    let mut s = line(head);
+    for r in rows {
+        s += &line(r);
     }
+    s
+}
+
+const SKIP_LEGEND: &str = "share: the planner's estimate of the term's share of the hair's mean radiance (culling: of the strands); est. saving: its estimate of the time saved; saved: measured (median of the paired differences of the rounds); error added: against the same run without the skip; mean change: measured change of the hair's mean radiance (largest channel), which the bound limits";
+
+/// The Pareto table (stdout): every setting sorted by time per side and scene, Pareto rows
+/// marked, then the skips.
+pub fn table(rep: &BenchReport) -> String {
+    let mut s = String::new();
+    for (title, head, rows) in pareto_cells(rep) {
+        s += &format!("\n{title}\n");
+        s += &aligned(&head, &rows, &[0, 1]);
+    }
+    s += "\n  * = Pareto-optimal (no other setting of the scene is both faster and more accurate)\n";
+    s += &format!("\nskips (planner bound {:.1}% of the mean radiance): measured saving and added error against the same run without the skip\n", 100.0 * rep.bound);
+    let (head, rows) = skip_cells(rep);
+    s += &aligned(&head, &rows, &[0, 1, 2, 3, 12]);
+    s += &format!("  {SKIP_LEGEND}\n");
     for n in &rep.notes {
         s += &format!("  note: {n}\n");
     }
     s += &format!("total {:.1} s\n", rep.total_seconds);
+    s
+}
+
+/// The same tables in Markdown (for the README and docs/regress.md).
+pub fn table_markdown(rep: &BenchReport) -> String {
+    let md = |head: &[String], rows: &[Vec<String>]| -> String {
+        let mut s = format!("| {} |\n|{}|\n", head.join(" | "), head.iter().map(|_| "---").collect::<Vec<_>>().join("|"));
+        for r in rows {
+            s += &format!("| {} |\n", r.join(" | ").replace('*', "\\*"));
+        }
+        s
+    };
+    let mut s = String::new();
+    for (title, head, rows) in pareto_cells(rep) {
+        s += &format!("\n**{title}** (\\* = Pareto-optimal)\n\n{}", md(&head, &rows));
+    }
+    let (head, rows) = skip_cells(rep);
+    s += &format!("\n**Skips** (planner bound {:.1}% of the mean radiance)\n\n{}\n{SKIP_LEGEND}.\n", 100.0 * rep.bound, md(&head, &rows));
+    for n in &rep.notes {
+        s += &format!("\nNote: {n}\n");
+    }
     s
 }
 
@@ -1075,17 +1248,37 @@ pub fn write_report(rep: &BenchReport, path: &Path) -> Result<(), String> {
     regress::write_json_atomic(path, rep)
 }
 
+/// Tick values 1, 2, 5 x 10^k inside [lo, hi] (a log axis spanning less than a decade would
+/// otherwise get no label).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut v = Vec::new();
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return v;
+    }
+    for d in lo.log10().floor() as i32..=hi.log10().ceil() as i32 {
+        for m in [1.0, 2.0, 5.0] {
+            let x = m * 10f64.powi(d);
+            if x >= lo && x <= hi {
+                v.push(x);
+            }
+        }
+    }
+    v
+}
+
 /// The plot: one panel per side (render: mean Delta E00, fit: largest rho difference) against
 /// wall seconds, both logarithmic; every setting a labelled dot, the Pareto front a line.
 pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
     crate::plot::register_font()?;
-    let (w, h) = (1400u32, 640u32);
+    let (w, h) = (1400u32, 700u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let panels = root.split_evenly((1, 2));
+        let (main, foot) = root.split_vertically(h - 60);
+        let panels = main.split_evenly((1, 2));
+        let mut crowded: Vec<String> = Vec::new();
         for (panel, side) in panels.iter().zip(["render", "fit"]) {
             // The main scene of each side (the first scene listed).
             let Some(first) = rep.rows.iter().find(|r| r.side == side) else { continue };
@@ -1110,7 +1303,10 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                 .margin(14)
                 .x_label_area_size(44)
                 .y_label_area_size(64)
-                .build_cartesian_2d((x0..x1).log_scale(), (floor..y1 * 2.0).log_scale())
+                .build_cartesian_2d(
+                    (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+                    (floor..y1 * 2.0).log_scale().with_key_points(log_ticks(floor, y1 * 2.0)),
+                )
                 .map_err(|e| e.to_string())?;
             chart
                 .configure_mesh()
@@ -1136,19 +1332,54 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                 "downsample" | "resolution" => RGBColor(255, 127, 14),
                 _ => RGBColor(23, 190, 207),
             };
-            for r in &rows {
+            // Labels placed greedily without overlap (points with equal time and error are
+            // common: settings that change nothing measurable); a label with no free place is
+            // listed under the plot instead.
+            let mut placed: Vec<(i32, i32, i32, i32)> = rows
+                .iter()
+                .map(|r| {
+                    let (x, y) = chart.backend_coord(&(r.seconds, r.error.max(floor)));
+                    (x - 5, y - 5, x + 5, y + 5)
+                })
+                .collect();
+            let mut order: Vec<&&Row> = rows.iter().collect();
+            order.sort_by(|a, b| (b.pareto || b.reference).cmp(&(a.pareto || a.reference)).then(a.seconds.total_cmp(&b.seconds)));
+            for r in order {
                 let c = colour(r.family);
                 let p = (r.seconds, r.error.max(floor));
+                chart.draw_series(std::iter::once(Circle::new(p, 5, c.filled()))).map_err(|e| e.to_string())?;
                 let label: String = if r.reference { "reference".into() } else { r.setting.split(',').next().unwrap_or("").chars().take(34).collect() };
-                let font = ("sans-serif", 11).into_font().color(&c);
-                chart
-                    .draw_series(std::iter::once(EmptyElement::at(p) + Circle::new((0, 0), 5, c.filled()) + Text::new(label, (7, -5), font)))
-                    .map_err(|e| e.to_string())?;
+                let (px, py) = chart.backend_coord(&p);
+                let lw = 6 * label.chars().count() as i32;
+                let free = |x0: i32, y0: i32| !placed.iter().any(|&(a, b, c2, d)| x0 < c2 && x0 + lw > a && y0 < d && y0 + 12 > b);
+                let mut spot = None;
+                'find: for dx in [7, -7 - lw] {
+                    for dy in [-6, 6, -18, 18, -30, 30] {
+                        if free(px + dx, py + dy) {
+                            spot = Some((dx, dy));
+                            break 'find;
+                        }
+                    }
+                }
+                match spot {
+                    Some((dx, dy)) => {
+                        placed.push((px + dx, py + dy, px + dx + lw, py + dy + 12));
+                        let font = ("sans-serif", 11).into_font().color(&c);
+                        chart.draw_series(std::iter::once(EmptyElement::at(p) + Text::new(label, (dx, dy), font))).map_err(|e| e.to_string())?;
+                    }
+                    None => crowded.push(format!("{label} ({:.2} s, {:.3})", r.seconds, r.error)),
+                }
             }
         }
-        root.draw(&Text::new(
-            "red line: Pareto front; errors of 0 (the reference) drawn at the bottom; times are medians of the repeats",
-            (14, h as i32 - 18),
+        if !crowded.is_empty() {
+            let mut line = String::from("unlabelled (overlapping): ");
+            line += &crowded.join("; ");
+            let line: String = line.chars().take(230).collect();
+            foot.draw(&Text::new(line, (14, 30), ("sans-serif", 12).into_font().color(&BLACK))).map_err(|e| e.to_string())?;
+        }
+        foot.draw(&Text::new(
+            "red line: Pareto front; errors of 0 (the reference) drawn at the bottom; times are medians of the repeats; the other scenes are in the table",
+            (14, 10),
             ("sans-serif", 12).into_font().color(&BLACK),
         ))
         .map_err(|e| e.to_string())?;
@@ -1202,5 +1433,45 @@ mod tests {
         assert_eq!(u[1], [1.0; 3]);
         assert_eq!(u[2], [2.0; 3]);
         assert_eq!(u[6], [2.0; 3]);
+    }
+
+    #[test]
+    fn report_round_trips_through_json_with_nan_and_prints_its_skips() {
+        let mut r = row("front", 0.5, f64::NAN);
+        r.family = "terms";
+        let rep = BenchReport {
+            schema: SCHEMA,
+            quick: true,
+            repeats: 3,
+            bound: 0.01,
+            rows: vec![row("front", 1.0, 0.0), r],
+            skips: vec![SkipRow { side: "render", skip: "ambient".into(), scene: "front".into(), planner: "skip".into(), estimate: Some(0.008), estimated_saving: Some(0.49), radiance_change: Some(0.002), bound: Some(0.01), saved_seconds: Some(0.3), saved_percent: Some(45.0), error_added: 0.05, unit: "dE00", ..Default::default() }],
+            plans: vec![],
+            notes: vec!["load".into()],
+            total_seconds: 1.0,
+        };
+        let dir = std::env::temp_dir().join(format!("melanin_bench_rt_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bench.json");
+        write_report(&rep, &p).unwrap();
+        let back = read_report(&p).unwrap();
+        assert_eq!(back.rows.len(), 2);
+        assert!(back.rows[1].error.is_nan(), "NaN (written as null) reads back as NaN");
+        assert_eq!(back.rows[1].family, "terms");
+        assert_eq!(back.skips[0].radiance_change, Some(0.002));
+        let t = table(&back);
+        assert!(t.contains("ambient") && t.contains("0.20%") && t.contains("1.0%") && t.contains("49%"), "{t}");
+        let md = table_markdown(&back);
+        assert!(md.contains("| render | ambient | front | skip |"), "{md}");
+        std::fs::write(&p, "{\"schema\": \"other\"}").unwrap();
+        assert!(read_report(&p).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn log_ticks_cover_short_ranges() {
+        assert_eq!(log_ticks(0.15, 0.9), vec![0.2, 0.5]);
+        assert_eq!(log_ticks(0.9, 12.0), vec![1.0, 2.0, 5.0, 10.0]);
+        assert!(log_ticks(0.0, 1.0).is_empty());
     }
 }
