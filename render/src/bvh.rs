@@ -487,6 +487,33 @@ impl Bvh {
         Exclude { strand, t_exit }
     }
 
+    /// Bounds of the fibres that may pass `test`: `test(lo, hi)` says of a box whether it may
+    /// hold such fibres (`may`) and whether everything in it does (`all`). Nodes the test
+    /// rejects are skipped, nodes it accepts whole count with their bounds, leaves count with
+    /// theirs, so the result contains every capsule the test would accept (conservatively:
+    /// leaf and node bounds, not the capsules themselves). None when nothing passes.
+    pub fn bounds_where(&self, test: &dyn Fn(DVec3, DVec3) -> (bool, bool)) -> Option<(DVec3, DVec3)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut acc = Aabb::EMPTY;
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let n = &self.nodes[i as usize];
+            let (may, all) = test(n.bounds.lo, n.bounds.hi);
+            if !may {
+                continue;
+            }
+            if all || n.count > 0 {
+                acc = acc.union(n.bounds);
+            } else {
+                stack.push(n.first);
+                stack.push(n.first + 1);
+            }
+        }
+        (acc.lo.x <= acc.hi.x).then_some((acc.lo, acc.hi))
+    }
+
     /// Front-to-back traversal. `visit(prim, t_limit)` returns Some(t) to shrink the search
     /// limit to t (a closer hit), None to keep it.
     #[inline]

@@ -60,6 +60,67 @@ impl GridLayout {
     }
 }
 
+/// An inclusive box of voxel indices, `lo[a] ..= hi[a]` per axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct VoxelBox {
+    pub lo: [usize; 3],
+    pub hi: [usize; 3],
+}
+
+impl VoxelBox {
+    fn union(self, o: VoxelBox) -> VoxelBox {
+        VoxelBox { lo: [0, 1, 2].map(|a| self.lo[a].min(o.lo[a])), hi: [0, 1, 2].map(|a| self.hi[a].max(o.hi[a])) }
+    }
+
+    fn contains(&self, i: usize, j: usize, k: usize) -> bool {
+        let p = [i, j, k];
+        (0..3).all(|a| p[a] >= self.lo[a] && p[a] <= self.hi[a])
+    }
+}
+
+impl GridLayout {
+    /// The whole grid.
+    pub fn full_box(&self) -> VoxelBox {
+        VoxelBox { lo: [0; 3], hi: self.dims.map(|d| d - 1) }
+    }
+
+    /// The voxels a lookup ([`DensityGrids::crossings`]) at any point of the world box
+    /// [lo, hi] reads (the 8 voxel centres around the point, clamped to the grid).
+    pub fn lookup_box(&self, lo: DVec3, hi: DVec3) -> VoxelBox {
+        let (a, b) = (self.coords(lo), self.coords(hi));
+        let clamp = |v: f64, a: usize| (v.max(0.0) as usize).min(self.dims[a] - 1);
+        VoxelBox {
+            lo: [0, 1, 2].map(|i| clamp(a[i].floor() - 1.0, i)),
+            hi: [0, 1, 2].map(|i| clamp(b[i].floor() + 2.0, i)),
+        }
+    }
+
+    /// The voxels whose swept values toward w (see `sweep`) the values in `needed` depend
+    /// on: from `needed` to the grid's upstream end along the sweep axis, and sideways the
+    /// whole cone of the bilinear taps (each layer upstream reaches one more voxel toward the
+    /// side the direction leans to). Sweeping only these voxels gives the values in `needed`
+    /// exactly.
+    pub fn upstream_box(&self, needed: VoxelBox, w: DVec3) -> VoxelBox {
+        let Some(st) = sweep_steps(self, w) else { return needed };
+        let a = st.axis;
+        let mut out = needed;
+        let layers = if w[a] > 0.0 {
+            out.hi[a] = self.dims[a] - 1;
+            self.dims[a] - 1 - needed.lo[a]
+        } else {
+            out.lo[a] = 0;
+            needed.hi[a]
+        } as i64;
+        for (ax, d) in [(st.b, st.db), (st.c, st.dc)] {
+            let lo = needed.lo[ax] as i64 + layers * d.min(0);
+            let hi = needed.hi[ax] as i64 + layers * (d + 1).max(0);
+            out.lo[ax] = lo.max(0) as usize;
+            out.hi[ax] = (hi.min(self.dims[ax] as i64 - 1)).max(0) as usize;
+        }
+        out
+    }
+}
+
 /// Length-weighted fibre moments per voxel (see the module documentation).
 #[derive(Clone, Debug)]
 pub struct FibreMoments {
@@ -72,12 +133,25 @@ impl FibreMoments {
     /// Splats every segment at points spaced at most one voxel apart along each axis, with
     /// trilinear weights.
     pub fn build(geom: &FiberGeometry, layout: GridLayout) -> FibreMoments {
+        FibreMoments::build_in(geom, layout, layout.full_box())
+    }
+
+    /// The moments inside `region` only (zero elsewhere): segments that cannot reach it are
+    /// skipped, so the values in `region` are those of [`FibreMoments::build`], bit for bit.
+    pub fn build_in(geom: &FiberGeometry, layout: GridLayout, region: VoxelBox) -> FibreMoments {
         let l = &layout;
         let mut acc = vec![[0f64; 7]; l.voxel_count()];
         let vol = l.cell.x * l.cell.y * l.cell.z;
+        // A splat point touches the voxels whose centres are within one cell of it per axis:
+        // the world box of the region's centres grown by a cell.
+        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
+        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
         for s in 0..geom.strand_count() {
             let r = geom.radius[s];
             for seg in geom.strand_points(s).windows(2) {
+                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                    continue;
+                }
                 let d = seg[1] - seg[0];
                 let len = d.length();
                 if len <= 0.0 {
@@ -97,10 +171,16 @@ impl FibreMoments {
     }
 
     /// Projected fibre area per volume seen along the unit direction w, per voxel.
-    fn sigma(&self, w: DVec3) -> Vec<f32> {
+    fn sigma(&self, w: DVec3, region: VoxelBox) -> Vec<f32> {
+        let l = &self.layout;
         self.data
             .iter()
-            .map(|v| {
+            .enumerate()
+            .map(|(idx, v)| {
+                let (i, j, k) = (idx % l.dims[0], (idx / l.dims[0]) % l.dims[1], idx / (l.dims[0] * l.dims[1]));
+                if !region.contains(i, j, k) {
+                    return 0.0;
+                }
                 let rho = v[0] as f64;
                 if rho <= 0.0 {
                     return 0.0;
@@ -133,11 +213,25 @@ impl DensityGrids {
     /// Builds the grids of expected crossings toward each of `directions` (from hair to light;
     /// any lengths).
     pub fn build(moments: &FibreMoments, directions: &[DVec3]) -> DensityGrids {
+        let full = moments.layout.full_box();
+        DensityGrids::build_in(moments, directions, full)
+    }
+
+    /// The grids exact at lookups that read only voxels of `needed` (see
+    /// [`GridLayout::lookup_box`]); each direction is swept over [`GridLayout::upstream_box`]
+    /// only, and the moments must be exact there ([`DensityGrids::moments_region`]).
+    pub fn build_in(moments: &FibreMoments, directions: &[DVec3], needed: VoxelBox) -> DensityGrids {
         use rayon::prelude::*;
         let layout = moments.layout;
         let dirs: Vec<DVec3> = directions.iter().map(|d| d.normalize()).collect();
         let k = dirs.len();
-        let fields: Vec<Vec<f32>> = dirs.par_iter().map(|&w| sweep(&layout, &moments.sigma(w), w)).collect();
+        let fields: Vec<Vec<f32>> = dirs
+            .par_iter()
+            .map(|&w| {
+                let region = layout.upstream_box(needed, w);
+                sweep(&layout, &moments.sigma(w, region), w, region)
+            })
+            .collect();
         let mut n = vec![0f32; layout.voxel_count() * k];
         for (j, f) in fields.iter().enumerate() {
             for (v, &x) in f.iter().enumerate() {
@@ -145,6 +239,12 @@ impl DensityGrids {
             }
         }
         DensityGrids { layout, directions: dirs, n, kappa: vec![1.0; k] }
+    }
+
+    /// The voxels where the moments must be exact for [`DensityGrids::build_in`] toward
+    /// `directions` to be exact in `needed`.
+    pub fn moments_region(layout: &GridLayout, directions: &[DVec3], needed: VoxelBox) -> VoxelBox {
+        directions.iter().fold(needed, |acc, &w| acc.union(layout.upstream_box(needed, w.normalize())))
     }
 
     /// Fits, per direction j, the factor kappa_j of the Poisson visibility exp(-kappa_j n) to
@@ -294,8 +394,19 @@ fn splat_point<const N: usize>(l: &GridLayout, grid: &mut [[f64; N]], c: DVec3, 
 /// the axis a that the direction crosses fastest in voxel units, so the upstream point
 /// x + Delta w (Delta = cell_a / |w_a|) lies on the previous layer within one voxel sideways,
 /// where n and sigma are interpolated bilinearly. The integral over the step is trapezoidal.
-fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3) -> Vec<f32> {
-    let mut n = vec![0f32; l.voxel_count()];
+/// The sweep's axis and constant bilinear step toward w (None for w = 0).
+struct SweepSteps {
+    axis: usize,
+    b: usize,
+    c: usize,
+    delta: f64,
+    db: i64,
+    dc: i64,
+    tb: f64,
+    tc: f64,
+}
+
+fn sweep_steps(l: &GridLayout, w: DVec3) -> Option<SweepSteps> {
     let speed = w.abs() / l.cell;
     let a = if speed.x >= speed.y && speed.x >= speed.z {
         0
@@ -305,30 +416,36 @@ fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3) -> Vec<f32> {
         2
     };
     if w[a] == 0.0 {
-        return n;
+        return None;
     }
     let (b, c) = ((a + 1) % 3, (a + 2) % 3);
     let delta = l.cell[a] / w[a].abs();
     // Offset of the upstream point in voxel units along b and c (|.| <= 1 by the choice of a).
     let ob = delta * w[b] / l.cell[b];
     let oc = delta * w[c] / l.cell[c];
-    let na = l.dims[a];
+    let (db, dc) = (ob.floor(), oc.floor());
+    Some(SweepSteps { axis: a, b, c, delta, db: db as i64, dc: dc as i64, tb: ob - db, tc: oc - dc })
+}
+
+/// As the module says, over the voxels of `region` only (the rest stay 0); `region` must run
+/// to the upstream end of the sweep axis (as [`GridLayout::upstream_box`] does).
+fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox) -> Vec<f32> {
+    let mut n = vec![0f32; l.voxel_count()];
+    let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return n };
     let stride = [1usize, l.dims[0], l.dims[0] * l.dims[1]];
     let (sa, sb, sc) = (stride[a], stride[b], stride[c]);
     let (nb, nc) = (l.dims[b] as i64, l.dims[c] as i64);
     // The upstream point of voxel (ib, ic) is (ib + ob, ic + oc) in the previous layer: the
     // same integer offsets and bilinear weights for every voxel of the sweep.
-    let (db, dc) = (ob.floor(), oc.floor());
-    let (tb, tc) = (ob - db, oc - dc);
-    let (db, dc) = (db as i64, dc as i64);
     let taps = [(0i64, 0i64, (1.0 - tb) * (1.0 - tc)), (1, 0, tb * (1.0 - tc)), (0, 1, (1.0 - tb) * tc), (1, 1, tb * tc)];
     // Upstream is the +a end when w points to +a.
-    let layers: Vec<usize> = if w[a] > 0.0 { (0..na).rev().collect() } else { (0..na).collect() };
+    let (a0, a1) = (region.lo[a], region.hi[a]);
+    let layers: Vec<usize> = if w[a] > 0.0 { (a0..=a1).rev().collect() } else { (a0..=a1).collect() };
     for (li, &ia) in layers.iter().enumerate() {
         let base = ia * sa;
         let prev = (li > 0).then(|| layers[li - 1] * sa);
-        for ic in 0..nc {
-            for ib in 0..nb {
+        for ic in region.lo[c] as i64..=region.hi[c] as i64 {
+            for ib in region.lo[b] as i64..=region.hi[b] as i64 {
                 let here = base + ic as usize * sc + ib as usize * sb;
                 let s_here = sigma[here] as f64;
                 let v = match prev {
@@ -419,6 +536,36 @@ mod tests {
             assert!(exact > 0.05 && exact < 0.95, "dir {j}: exact visibility {exact}: not a useful test point set");
             assert!((cal - exact).abs() < 0.05, "dir {j}: calibrated {cal:.3} vs exact {exact:.3} (raw {raw:.3}, kappa {:.3})", grids.kappa()[j]);
         }
+    }
+
+    #[test]
+    fn grids_built_for_a_region_equal_the_full_grids_there() {
+        // Lookups in a small box of the slab: the restricted build (moments and sweeps over
+        // the upstream cones only) must give the full build's values bit for bit there, for
+        // steep and grazing directions, and must leave voxels far from it empty.
+        let g = slab(800, 5);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let dirs = [DVec3::Z, DVec3::new(0.4, 0.2, 1.0), DVec3::new(-0.9, 0.1, 0.2), DVec3::new(0.1, -0.95, 0.1), DVec3::new(0.3, 0.3, -1.0)];
+        let full = DensityGrids::build(&FibreMoments::build(&g, layout), &dirs);
+        let needed = layout.lookup_box(DVec3::new(0.8, -0.2, -0.6), DVec3::new(1.1, 0.1, -0.3));
+        let region = DensityGrids::moments_region(&layout, &dirs, needed);
+        let part = DensityGrids::build_in(&FibreMoments::build_in(&g, layout, region), &dirs, needed);
+        let (mut a, mut b) = ([0.0; 5], [0.0; 5]);
+        let mut rng = Rng::new(9, 0);
+        let mut nonzero = 0;
+        for _ in 0..2000 {
+            let p = DVec3::new(0.8 + 0.3 * rng.uniform(), -0.2 + 0.3 * rng.uniform(), -0.6 + 0.3 * rng.uniform());
+            full.crossings(p, &mut a);
+            part.crossings(p, &mut b);
+            assert_eq!(a, b, "at {p}");
+            nonzero += a.iter().filter(|&&v| v > 0.5).count();
+        }
+        assert!(nonzero > 4000, "the test box should see fibres toward most directions: {nonzero}");
+        // Far outside every cone (the opposite corner for +z lookups) nothing was built.
+        let mut c = [0.0; 5];
+        part.crossings(DVec3::new(1.9, 0.9, -0.9), &mut c);
+        full.crossings(DVec3::new(1.9, 0.9, -0.9), &mut a);
+        assert!(c[0] == 0.0 && a[0] > 0.0, "restricted {c:?} full {a:?}");
     }
 
     #[test]

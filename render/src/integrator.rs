@@ -221,18 +221,45 @@ fn prepare(scene: &RenderScene, settings: &RenderSettings) -> Prepared {
     if !(need_ambient || need_lights) {
         return prep;
     }
+    // The layout is fitted to all the hair (so the voxels, and the image, do not depend on
+    // what the camera frames), but the grids are only looked up at fibre points the camera
+    // sees: only the voxels those lookups read, and the voxels their sweeps depend on, are
+    // built (exactly: the values there are those of grids built over everything).
     let Some(layout) = GridLayout::fit(geom, settings.grid_voxels, 8) else { return prep };
-    let moments = FibreMoments::build(geom, layout);
+    let Some((vis_lo, vis_hi)) = visible_bounds(scene) else { return prep };
+    let needed = layout.lookup_box(vis_lo, vis_hi);
+    let ambient_dirs = if need_ambient { fibonacci_sphere(settings.ambient_directions) } else { Vec::new() };
+    let light_dirs: Vec<DVec3> = if need_lights { scene.lights.iter().map(|l| l.direction).collect() } else { Vec::new() };
+    let all_dirs: Vec<DVec3> = ambient_dirs.iter().chain(&light_dirs).copied().collect();
+    let region = DensityGrids::moments_region(&layout, &all_dirs, needed);
+    let moments = FibreMoments::build_in(geom, layout, region);
     if need_ambient {
-        let mut grids = DensityGrids::build(&moments, &fibonacci_sphere(settings.ambient_directions));
+        let mut grids = DensityGrids::build_in(&moments, &ambient_dirs, needed);
         grids.calibrate_visibility(&scene.bvh, &calibration_points(scene, settings.seed));
         prep.ambient = Some(grids);
     }
     if need_lights {
-        let dirs: Vec<DVec3> = scene.lights.iter().map(|l| l.direction).collect();
-        prep.lights = Some(DensityGrids::build(&moments, &dirs));
+        prep.lights = Some(DensityGrids::build_in(&moments, &light_dirs, needed));
     }
     prep
+}
+
+/// Bounds of the fibres that can appear in the image (camera hits lie inside): BVH boxes
+/// whose projection overlaps the image (a box with a corner behind a perspective camera is
+/// kept). None when no fibre is in view.
+fn visible_bounds(scene: &RenderScene) -> Option<(DVec3, DVec3)> {
+    let cam = &scene.camera;
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    scene.bvh.bounds_where(&|lo, hi| {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for i in 0..8 {
+            let p = DVec3::new(if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z });
+            let Some((px, py)) = cam.project(p) else { return (true, false) };
+            (x0, y0, x1, y1) = (x0.min(px), y0.min(py), x1.max(px), y1.max(py));
+        }
+        let may = x1 >= 0.0 && x0 <= w && y1 >= 0.0 && y0 <= h;
+        (may, x0 >= 0.0 && x1 <= w && y0 >= 0.0 && y1 <= h)
+    })
 }
 
 /// Fibre points the camera sees (first hits of rays through random pixels), where the ambient
