@@ -72,10 +72,6 @@ impl VoxelBox {
         VoxelBox { lo: [0, 1, 2].map(|a| self.lo[a].min(o.lo[a])), hi: [0, 1, 2].map(|a| self.hi[a].max(o.hi[a])) }
     }
 
-    fn contains(&self, i: usize, j: usize, k: usize) -> bool {
-        let p = [i, j, k];
-        (0..3).all(|a| p[a] >= self.lo[a] && p[a] <= self.hi[a])
-    }
 }
 
 impl GridLayout {
@@ -173,26 +169,26 @@ impl FibreMoments {
     /// Projected fibre area per volume seen along the unit direction w, per voxel.
     fn sigma(&self, w: DVec3, region: VoxelBox) -> Vec<f32> {
         let l = &self.layout;
-        self.data
-            .iter()
-            .enumerate()
-            .map(|(idx, v)| {
-                let (i, j, k) = (idx % l.dims[0], (idx / l.dims[0]) % l.dims[1], idx / (l.dims[0] * l.dims[1]));
-                if !region.contains(i, j, k) {
-                    return 0.0;
+        let mut out = vec![0f32; l.voxel_count()];
+        for k in region.lo[2]..=region.hi[2] {
+            for j in region.lo[1]..=region.hi[1] {
+                for i in region.lo[0]..=region.hi[0] {
+                    let idx = l.index(i, j, k);
+                    let v = &self.data[idx];
+                    let rho = v[0] as f64;
+                    if rho <= 0.0 {
+                        continue;
+                    }
+                    let q = v[1] as f64 * w.x * w.x
+                        + v[2] as f64 * w.y * w.y
+                        + v[3] as f64 * w.z * w.z
+                        + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
+                    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+                    out[idx] = (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32;
                 }
-                let rho = v[0] as f64;
-                if rho <= 0.0 {
-                    return 0.0;
-                }
-                let q = v[1] as f64 * w.x * w.x
-                    + v[2] as f64 * w.y * w.y
-                    + v[3] as f64 * w.z * w.z
-                    + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
-                // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
-                (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
-            })
-            .collect()
+            }
+        }
+        out
     }
 }
 
@@ -369,6 +365,27 @@ const SPLAT_SAMPLES_PER_CELL: f64 = 1.0;
 fn splat_point<const N: usize>(l: &GridLayout, grid: &mut [[f64; N]], c: DVec3, v: &[f64; N]) {
     let base = c.floor();
     let f = c - base;
+    // All eight voxels inside the grid (the usual case: the grid is padded): no bounds tests,
+    // the same sums in the same order as below.
+    if base.x >= 0.0 && base.y >= 0.0 && base.z >= 0.0 && base.x + 1.0 < l.dims[0] as f64 && base.y + 1.0 < l.dims[1] as f64 && base.z + 1.0 < l.dims[2] as f64 {
+        let i0 = l.index(base.x as usize, base.y as usize, base.z as usize);
+        let (sy, sz) = (l.dims[0], l.dims[0] * l.dims[1]);
+        for dk in 0..2 {
+            let wz = if dk == 0 { 1.0 - f.z } else { f.z };
+            for dj in 0..2 {
+                let wy = if dj == 0 { 1.0 - f.y } else { f.y };
+                for di in 0..2 {
+                    let wx = if di == 0 { 1.0 - f.x } else { f.x };
+                    let w = wx * wy * wz;
+                    let cell = &mut grid[i0 + dk * sz + dj * sy + di];
+                    for (a, b) in cell.iter_mut().zip(v) {
+                        *a += w * b;
+                    }
+                }
+            }
+        }
+        return;
+    }
     for dk in 0..2 {
         for dj in 0..2 {
             for di in 0..2 {
