@@ -226,7 +226,7 @@ fn prepare(scene: &RenderScene, settings: &RenderSettings) -> Prepared {
     // sees: only the voxels those lookups read, and the voxels their sweeps depend on, are
     // built (exactly: the values there are those of grids built over everything).
     let Some(layout) = GridLayout::fit(geom, settings.grid_voxels, 8) else { return prep };
-    let Some((vis_lo, vis_hi)) = visible_bounds(scene) else { return prep };
+    let Some((vis_lo, vis_hi)) = visible_bounds(&scene.bvh, &scene.camera) else { return prep };
     let needed = layout.lookup_box(vis_lo, vis_hi);
     let ambient_dirs = if need_ambient { fibonacci_sphere(settings.ambient_directions) } else { Vec::new() };
     let light_dirs: Vec<DVec3> = if need_lights { scene.lights.iter().map(|l| l.direction).collect() } else { Vec::new() };
@@ -247,10 +247,9 @@ fn prepare(scene: &RenderScene, settings: &RenderSettings) -> Prepared {
 /// Bounds of the fibres that can appear in the image (camera hits lie inside): BVH boxes
 /// whose projection overlaps the image (a box with a corner behind a perspective camera is
 /// kept). None when no fibre is in view.
-fn visible_bounds(scene: &RenderScene) -> Option<(DVec3, DVec3)> {
-    let cam = &scene.camera;
+fn visible_bounds(bvh: &Bvh, cam: &Camera) -> Option<(DVec3, DVec3)> {
     let (w, h) = (cam.width as f64, cam.height as f64);
-    scene.bvh.bounds_where(&|lo, hi| {
+    bvh.bounds_where(&|lo, hi| {
         let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
         for i in 0..8 {
             let p = DVec3::new(if i & 1 == 0 { lo.x } else { hi.x }, if i & 2 == 0 { lo.y } else { hi.y }, if i & 4 == 0 { lo.z } else { hi.z });
@@ -556,4 +555,46 @@ fn ambient(scene: &RenderScene, settings: &RenderSettings, grids: &DensityGrids,
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::FiberGeometry;
+    use crate::camera::Projection;
+
+    #[test]
+    fn visible_bounds_hold_every_camera_hit_and_crop_the_hair() {
+        // A 20 x 20 slab of fibres along y; cameras framing a 4 x 4 part of it, straight on
+        // (orthographic) and at an angle (perspective).
+        let mut rng = Rng::new(3, 0);
+        let mut g = FiberGeometry::new();
+        for _ in 0..3000 {
+            let (x, z) = (-10.0 + 20.0 * rng.uniform(), -rng.uniform());
+            let pts: Vec<DVec3> = (0..21).map(|i| DVec3::new(x + 0.3 * (i as f64 * 0.7).sin(), -10.0 + i as f64, z)).collect();
+            let t: Vec<f64> = (0..21).map(|i| i as f64 / 20.0).collect();
+            g.push_strand(&pts, &t, 0.02);
+        }
+        let bvh = Bvh::build(g);
+        let (full_lo, full_hi) = bvh.geometry().bounds().unwrap();
+        let cams = [
+            Camera::look_at(DVec3::new(1.0, 2.0, 50.0), DVec3::new(1.0, 2.0, 0.0), DVec3::Y, Projection::Orthographic { height: 4.0 }, 40, 40).unwrap(),
+            Camera::look_at(DVec3::new(6.0, -3.0, 12.0), DVec3::new(1.0, 2.0, 0.0), DVec3::Y, Projection::Perspective { fov_y: 0.3 }, 40, 30).unwrap(),
+        ];
+        for cam in &cams {
+            let (lo, hi) = visible_bounds(&bvh, cam).expect("hair in view");
+            assert!((hi - lo).x < 0.5 * (full_hi - full_lo).x && (hi - lo).y < 0.5 * (full_hi - full_lo).y, "not cropped: {lo} {hi}");
+            let mut hits = 0;
+            for py in 0..cam.height * 4 {
+                for px in 0..cam.width * 4 {
+                    let (o, d) = cam.ray((px as f64 + 0.5) / 4.0, (py as f64 + 0.5) / 4.0);
+                    if let Some(h) = bvh.intersect(o, d, 0.0, f64::INFINITY, None) {
+                        hits += 1;
+                        assert!(h.point.cmpge(lo).all() && h.point.cmple(hi).all(), "hit {} outside {lo} {hi}", h.point);
+                    }
+                }
+            }
+            assert!(hits > 1000, "{hits}");
+        }
+    }
 }
