@@ -26,15 +26,7 @@ use melanin_render::strand_melanin::Curve;
 use std::path::PathBuf;
 use std::time::Instant;
 
-fn cpu_seconds() -> f64 {
-    // Fields 14 and 15 of /proc/self/stat: user and system time in clock ticks (100 Hz).
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let after = s.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    // After the ")" the fields start at field 3 (state), so utime (14) is index 11.
-    (tick(11) + tick(12)) / 100.0
-}
+use melanin_render::integrator::process_cpu_seconds as cpu_seconds;
 
 struct Run {
     out: RenderOutput,

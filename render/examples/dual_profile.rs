@@ -10,13 +10,7 @@ use melanin_render::sampling::fibonacci_sphere;
 use melanin_render::scene::{Overrides, SceneFile};
 use std::time::Instant;
 
-fn cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let after = s.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
+use melanin_render::integrator::process_cpu_seconds as cpu_seconds;
 
 fn main() {
     let mut size = 96u32;
