@@ -105,14 +105,17 @@ pub struct FitState {
     pub noise: f64,
 }
 
-/// Light directions tried for light "auto": the view axis and rings at 25, 45 and 65 degrees
-/// from it, every 45 degrees of azimuth (25 directions, all on the camera's side).
+/// Light directions tried for light "auto": the view axis and rings every 12 degrees from it up
+/// to 72, every 22.5 degrees of azimuth (97 directions, all on the camera's side). The grid is
+/// fine because a swatch's cost changes fast with the light: on a 45-degree grid the directions
+/// near the true light scored worse than wrong ones, and the spread over the "equally good"
+/// candidates missed the truth.
 pub fn light_candidates() -> Vec<DVec3> {
     let mut v = vec![DVec3::Z];
-    for pol in [25.0f64, 45.0, 65.0] {
-        for k in 0..8 {
-            let az = (k as f64 * 45.0).to_radians();
-            let p = pol.to_radians();
+    for ring in 1..=6 {
+        let p = (12.0 * ring as f64).to_radians();
+        for k in 0..16 {
+            let az = (k as f64 * 22.5).to_radians();
             v.push(DVec3::new(p.sin() * az.cos(), p.sin() * az.sin(), p.cos()));
         }
     }
@@ -235,7 +238,11 @@ pub fn run_fit_with(
         Light::Flash => (DVec3::Z, "flash", None),
         Light::Auto => {
             progress("light search");
-            let coarse = config.coarse();
+            // Coarse tables for the candidates, but on the full sigma_a grid: with 24 nodes
+            // the interpolation error of the light tables moved a blonde swatch's cost by more
+            // than the differences between directions and ranked lights near the view axis
+            // first (rho_e 0.14 for a truth of 0.08, light 36 degrees off the view).
+            let coarse = SurrogateConfig { sigma_nodes: config.sigma_nodes, ..config.coarse() };
             let amb_c = build_ambient(physics, coarse);
             let mut scored = Vec::new();
             let debug = std::env::var_os("MELANIN_FIT_DEBUG").is_some();
@@ -260,7 +267,7 @@ pub fn run_fit_with(
             }
             scored.sort_by(|a, b| a.0.total_cmp(&b.0));
             let best = scored[0].1;
-            stage("light search (25 directions, coarse tables)", &mut t, &mut times);
+            stage("light search (97 directions, coarse tables)", &mut t, &mut times);
             (best, "fitted", Some(scored))
         }
     };
@@ -322,6 +329,12 @@ pub fn run_fit_with(
         let s2 = unc.noise * unc.noise;
         let best_cost = scored[0].0;
         let plausible: Vec<&(f64, DVec3, Physical)> = scored.iter().filter(|c| (c.0 - best_cost) / s2 < 4.0).collect();
+        if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
+            for c in scored.iter() {
+                eprintln!("cand {:.2?} cost {:.2} dchi2 {:.2} rho_e {:.3?} rho_p {:.3?}", c.1, c.0, (c.0 - best_cost) / s2, c.2.rho_e, c.2.rho_p);
+            }
+            eprintln!("final rho_e {:.3?} noise {}", ph.rho_e, unc.noise);
+        }
         for (r, reg) in regions.iter_mut().enumerate() {
             for k in 0..spec.knots {
                 let spread = |f: &dyn Fn(&Physical) -> f64| {
@@ -334,11 +347,12 @@ pub fn run_fit_with(
             }
         }
         warnings.push(format!(
-            "light fitted (light \"auto\"): direction ({:.2}, {:.2}, {:.2}); {} of 25 candidate directions fit about as well, and their spread is included in the std",
+            "light fitted (light \"auto\"): direction ({:.2}, {:.2}, {:.2}); {} of {} candidate directions fit about as well, and their spread is included in the std",
             light_dir.x,
             light_dir.y,
             light_dir.z,
-            plausible.len()
+            plausible.len(),
+            scored.len()
         ));
     }
     let exposure_rel_std = layout.exposure.map(|i| unc.std_q[i]).unwrap_or(0.0);
