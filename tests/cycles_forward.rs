@@ -6,11 +6,11 @@
 //! * Fast tests (always run): the scene files reproduce the Cycles scenes (camera mapping, sun,
 //!   sky, sigma_a at the knots, strands); small crops rendered in `dual` mode fall inside an
 //!   envelope of the Cycles crop means whose width is justified by the measured decomposition
-//!   of the differences (notes/readme_cycles.md and `ENVELOPE` below), and every ordering that
+//!   of the differences (docs/cycles.md and `ENVELOPE` below), and every ordering that
 //!   Cycles shows between the cases is reproduced. The Cycles crop means are constants here
 //!   (the EXRs are not shipped); `reference_means_match_the_cycles_exrs` checks them, and the
 //!   grey cards' exposure, against the EXRs when the shared data is present.
-//! * `report` (ignored, ~4 min): the full table of notes/readme_cycles.md and the side-by-side
+//! * `report` (ignored, ~4 min): the full table of docs/cycles.md and the side-by-side
 //!   PNGs, `cargo test --release --test cycles_forward report -- --ignored --nocapture`.
 //! * `diagnose_*` (ignored): the measurements behind the findings (shadow-ray origin, tilt sign,
 //!   fibre albedo, single scattering per lobe, and a small path tracer that runs Cycles' own
@@ -79,7 +79,7 @@ const CROPS: [Crop; 4] = [
 ];
 
 /// Accepted range of ours / Cycles, per crop and channel, in `dual` mode. Why (measured on the
-/// 64 x 64 crop by `diagnose_path_variants` and `report`, see notes/readme_cycles.md): nothing
+/// 64 x 64 crop by `diagnose_path_variants` and `report`, see docs/cycles.md): nothing
 /// we know makes our render brighter than Cycles by more than the 7% of Chiang's R lobe over
 /// ours plus noise, hence the common upper bound 1.15. Our render is darker for known reasons
 /// whose product sets the lower bounds, with a margin:
@@ -441,7 +441,7 @@ fn dual_mode_crops_against_cycles() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The report of notes/readme_cycles.md (ignored: ~4 min on 2 cores).
+// The report of docs/cycles.md (ignored: ~4 min on 2 cores).
 
 /// The 64 x 64 crop used for the slow modes (path tracing, the Chiang reference tracer).
 const PATH_CROP: [u32; 4] = [102, 215, 64, 64];
@@ -479,12 +479,14 @@ fn write_side_by_side(path: &Path, cycles: &Image, ours: &Image, scale: f64) {
 }
 
 #[test]
-#[ignore]
+#[ignore = "writes the Cycles comparison images (a report, about 4 min); needs the shared Cycles data"]
 fn report() {
     let dir = cycles_dir().expect("the shared Cycles data (set MELANIN_CYCLES_DIR)");
     let notes = std::env::var("MELANIN_NOTES_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from("/work/notes"));
+        .unwrap_or_else(|_| std::env::temp_dir().join("melanin-cycles-notes"));
+    std::fs::create_dir_all(&notes).unwrap_or_else(|e| panic!("{}: {e}", notes.display()));
+    println!("images go to {} (MELANIN_NOTES_DIR)", notes.display());
     println!("| case | mode | Cycles rect R/G/B | ours rect R/G/B | ours/Cycles | dE00 | dE00 at equal luminance | render s |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut crop_rows = Vec::new();
@@ -594,16 +596,18 @@ fn report() {
     }
 }
 
-/// notes/cycles_zoom.png: 100 x 100 px crops enlarged 4x (nearest), one row per case (light
+/// cycles_zoom.png (in MELANIN_NOTES_DIR): 100 x 100 px crops enlarged 4x (nearest), one row per case (light
 /// blonde centre, medium brown centre, ombre tip), Cycles | ours dual 16 spp scaled to the
 /// Cycles luminance of the crop. `cargo test --release --test cycles_forward zoom -- --ignored`
 #[test]
-#[ignore]
+#[ignore = "writes the zoomed Cycles comparison image (a report); needs the shared Cycles data"]
 fn zoom() {
     let dir = cycles_dir().expect("shared data");
     let notes = std::env::var("MELANIN_NOTES_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|_| PathBuf::from("/work/notes"));
+        .unwrap_or_else(|_| std::env::temp_dir().join("melanin-cycles-notes"));
+    std::fs::create_dir_all(&notes).unwrap_or_else(|e| panic!("{}: {e}", notes.display()));
+    println!("images go to {} (MELANIN_NOTES_DIR)", notes.display());
     let (z, n, gap) = (4u32, 100u32, 4u32);
     let rows = [
         ("light_blonde", [84u32, 196]),
@@ -632,7 +636,7 @@ fn zoom() {
     melanin_render::image_io::write_image(&notes.join("cycles_zoom.png"), &out)
         .unwrap_or_else(|e| panic!("{e}"));
 
-    // notes/cycles_shadow_origin.png: medium brown, Cycles | the reference tracer with our
+    // cycles_shadow_origin.png (in MELANIN_NOTES_DIR): medium brown, Cycles | the reference tracer with our
     // Marschner fibres and rays from the fibre axis (= our path mode) | the same with rays from
     // the entry point (Cycles' convention), each scaled to the Cycles luminance of the crop.
     let rect = [84, 196, n, n];
@@ -961,7 +965,7 @@ fn crop_of(img: &Image, r: [u32; 4]) -> Image {
 
 /// Where shadow rays start: the fraction of camera hits on the hair rectangle lit by the sun.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_shadow_origin() {
     use melanin_render::bvh::Exclude;
     use melanin_render::marschner::FiberAngles;
@@ -1042,7 +1046,7 @@ fn diagnose_shadow_origin() {
 /// White furnace of one fibre, both models: integral over the sphere of wi of ours
 /// S cos(theta_i) and Chiang's eval, per lobe, at several view angles.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_fibre_albedo() {
     use melanin_render::marschner::FiberAngles;
     use std::f64::consts::{FRAC_PI_2, PI};
@@ -1079,7 +1083,7 @@ fn diagnose_fibre_albedo() {
 /// Sun single scattering of the visible fibres, both models, identical geometry and shadows
 /// (lit from the entry point), split into the R lobe and the rest.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_single_scattering() {
     use melanin_render::marschner::FiberAngles;
     let ch = chiang::Chiang::cycles();
@@ -1136,7 +1140,7 @@ fn diagnose_single_scattering() {
 /// against our renders with alpha_R = -2 deg (the scene file) and +2 deg, blue channel of
 /// medium_brown (R dominated), 4-degree bins of the visible fibre's angles.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_tilt_sign() {
     let dir = cycles_dir().expect("shared data");
     let cyc = load_cycles(&dir, "medium_brown");
@@ -1209,7 +1213,7 @@ fn diagnose_tilt_sign() {
 /// The path tracer above in its variants, on the 64 x 64 crop, against Cycles and our `path`
 /// mode: which part of the difference is the fibre model, which the ray handling.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_path_variants() {
     let dir = cycles_dir().expect("shared data");
     let variants: [(&str, TraceOptions); 6] = [
@@ -1312,7 +1316,7 @@ fn diagnose_path_variants() {
 /// geometry (physical: R toward the mirror direction), flipped, or drawn uniformly; and of our
 /// own `dual` render. The geometry, camera and light are right if the physical h correlates best.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_pixel_correlation() {
     let dir = cycles_dir().expect("shared data");
     let rect = [60, 60, 140, 140];
@@ -1351,7 +1355,7 @@ fn diagnose_pixel_correlation() {
 
 /// How much the cheaper ambient grid of the fast test moves its crop means.
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_fast_test_grid() {
     for case in CASES {
         let (_, mut scene, settings) = build(case, Mode::Dual, 8);
@@ -1404,7 +1408,7 @@ fn furnace_crop_scene(edit: impl Fn(&mut serde_json::Value), mode: Mode) -> (Ren
 /// lobes or with the residual p >= 3, and glint 0.5 or 1. `cargo test --release --test
 /// cycles_forward diagnose_swatch_furnace -- --ignored --nocapture` (~1 min).
 #[test]
-#[ignore]
+#[ignore = "diagnostic for docs/cycles.md: prints measurements, asserts little; needs the shared Cycles data"]
 fn diagnose_swatch_furnace() {
     println!("| residual | glint | path | dual | single |\n| --- | --- | --- | --- | --- |");
     for (residual, glint) in [(false, 0.5), (true, 0.5), (false, 1.0), (true, 1.0)] {

@@ -721,7 +721,7 @@ fn shipped_example_texture_is_the_documented_one() {
 /// Regenerates data/scalp_regions.png and .json:
 /// `cargo test --release -p melanin-render --test geometry -- --ignored write_example_scalp`
 #[test]
-#[ignore]
+#[ignore = "writes data/scalp_regions.png/.json (a generator, not a check); shipped_example_texture_is_the_documented_one checks them"]
 fn write_example_scalp_texture() {
     example_texture(256, 128)
         .save(data("scalp_regions.png"))

@@ -1264,7 +1264,7 @@ fn eccentricity_one_is_the_round_fibre_and_average_is_consistent() {
 /// Time per `eval_rgb` (directions to RGB S) and per `Marschner::new`, printed:
 /// `cargo test --release -p melanin-render --test marschner timing -- --ignored --nocapture`.
 #[test]
-#[ignore]
+#[ignore = "prints timings, asserts nothing (timing is not a test); run with --ignored --nocapture"]
 fn timing_eval_rgb() {
     for ecc in [1.0, 0.9] {
         let m = Marschner::new(FiberParams {

@@ -264,7 +264,7 @@ fn dual_agrees_with_path_on_a_small_swatch_fast() {
 /// means, for blonde, brown and black. About 5 minutes on 2 cores:
 /// `cargo test --release -p melanin-render --test render -- --ignored --nocapture`.
 #[test]
-#[ignore]
+#[ignore = "slow (about 5 min on 2 cores, 1024-spp path references); the always-run _fast variant checks the same at 16 spp"]
 fn dual_agrees_with_path_on_a_small_swatch_converged() {
     for (name, e, p) in DUAL_VS_PATH {
         let (de, d, r) = dual_vs_path(e, p, 48, 64, 1024);
