@@ -6,14 +6,12 @@
 //! (`melanin render SCENE --params FIT.json` does that for a strand model); the image label
 //! says so.
 //!
-//! Colour difference: CIEDE2000 (palette) in CIELAB D65 of the linear values as they are in the
+//! Colour difference: CIEDE2000 (the render crate's, palette) in CIELAB D65 of the linear values as they are in the
 //! photo (white = 1). Both the photo and the re-render are first smoothed over the region with a
 //! Gaussian of [`SMOOTH_SIGMA`] px, normalised by the smoothed mask, because single pixels are
 //! strand texture and noise, which a mean-radiance model does not try to match.
 use crate::fit::FitState;
 use crate::photo::{linear_to_srgb, save_atomic, Photo};
-use palette::color_difference::Ciede2000;
-use palette::{IntoColor, Lab, LinSrgb};
 
 /// Smoothing of both images before Delta E00, px.
 pub const SMOOTH_SIGMA: f64 = 2.0;
@@ -27,10 +25,8 @@ pub struct Quality {
 
 /// CIEDE2000 between two linear sRGB colours (negative values read as 0).
 pub fn delta_e00(a: [f64; 3], b: [f64; 3]) -> f64 {
-    let lab = |c: [f64; 3]| -> Lab<palette::white_point::D65, f64> {
-        LinSrgb::new(c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)).into_color()
-    };
-    lab(a).difference(lab(b))
+    let pos = |c: [f64; 3]| c.map(|v| v.max(0.0));
+    melanin_render::image_io::delta_e00(pos(a), pos(b))
 }
 
 /// A region's photo, prediction and Delta E00 over its bounding box (row-major).

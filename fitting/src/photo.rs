@@ -44,23 +44,15 @@ pub enum PhotoError {
     Format { path: String, msg: String },
 }
 
-/// Exact sRGB decoding of one encoded value in [0, 1] to linear (IEC 61966-2-1).
+/// Exact sRGB decoding of one encoded value in [0, 1] to linear (IEC 61966-2-1; the render
+/// crate's curve).
 pub fn srgb_to_linear(c: f64) -> f64 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
+    melanin_render::image_io::srgb_decode(c)
 }
 
 /// Exact sRGB encoding of a linear value (clamped to [0, 1]: the encoded file cannot hold more).
 pub fn linear_to_srgb(l: f64) -> f64 {
-    let l = if l.is_finite() { l.clamp(0.0, 1.0) } else { 0.0 };
-    if l <= 0.0031308 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    }
+    melanin_render::image_io::srgb_encode(if l.is_finite() { l.clamp(0.0, 1.0) } else { 0.0 })
 }
 
 impl Photo {
