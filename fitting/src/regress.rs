@@ -781,15 +781,7 @@ fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value
     Ok(regions)
 }
 
-pub fn write_json_atomic(path: &Path, v: &impl Serialize) -> Result<(), String> {
-    let text = serde_json::to_string_pretty(v).map_err(|e| format!("cannot encode {}: {e}", path.display()))? + "\n";
-    let tmp = crate::photo::tmp_path(path);
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
-    })
-}
+pub use crate::result::write_json_atomic;
 
 /// Writes a suite report (JSON) atomically.
 pub fn write_report(report: &SuiteReport, path: &Path) -> Result<(), String> {

@@ -208,7 +208,13 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
 
 /// Writes the JSON atomically (NAME.tmp, then rename).
 pub fn write_json(doc: &FitJson, path: &std::path::Path) -> Result<(), String> {
-    let text = serde_json::to_string_pretty(doc).map_err(|e| format!("cannot encode the fit: {e}"))? + "\n";
+    write_json_atomic(path, doc)
+}
+
+/// Writes any serialisable value as pretty JSON, atomically (NAME.tmp beside it, then rename):
+/// the fit result, the regression and bench reports, the suite's scenes and specs.
+pub fn write_json_atomic(path: &std::path::Path, v: &impl Serialize) -> Result<(), String> {
+    let text = serde_json::to_string_pretty(v).map_err(|e| format!("cannot encode {}: {e}", path.display()))? + "\n";
     let tmp = tmp_path(path);
     std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| {
