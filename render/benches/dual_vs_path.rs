@@ -65,6 +65,8 @@ fn main() {
     let mut ref_spp = 512u32;
     let mut rho: Option<(f64, f64)> = None;
     let mut seed = 11u64;
+    let mut dual_only = false;
+    let mut conv_spp = 256u32;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -77,6 +79,14 @@ fn main() {
             "--rho-e" => rho = Some((v.parse().expect("--rho-e R"), rho.map_or(0.0, |r| r.1))),
             "--rho-p" => rho = Some((rho.map_or(0.0, |r| r.0), v.parse().expect("--rho-p R"))),
             "--seed" => seed = v.parse().expect("--seed N"),
+            "--conv-spp" => conv_spp = v.parse().expect("--conv-spp N"),
+            "--dual-only" => {
+                // Iteration aid: no path renders; the reference columns then hold the errors
+                // against the converged dual as well.
+                dual_only = true;
+                i += 1;
+                continue;
+            }
             _ => {
                 // cargo passes --bench; anything else unknown is ignored the same way.
                 i += 1;
@@ -110,19 +120,24 @@ fn main() {
         t0.elapsed().as_secs_f64(),
         sf.spec.regions.iter().map(|r| (r.name.clone(), r.eumelanin.eval(0.5), r.pheomelanin.eval(0.5))).collect::<Vec<_>>()
     );
-    let reference = run(&scene, &RenderSettings { seed: seed + 1000, ..base.clone() }, Mode::Path, ref_spp);
+    let reference = if dual_only {
+        run(&scene, &RenderSettings { seed: seed + 1000, ..base.clone() }, Mode::Dual, conv_spp)
+    } else {
+        run(&scene, &RenderSettings { seed: seed + 1000, ..base.clone() }, Mode::Path, ref_spp)
+    };
     let mask: Vec<bool> = reference.out.coverage.iter().map(|&c| c >= 0.5).collect();
     println!("path reference: {ref_spp} spp, {:.1} s CPU, {:.1} s wall, {} hair pixels", reference.cpu, reference.wall, mask.iter().filter(|&&m| m).count());
-    let dual_ref = run(&scene, &base, Mode::Dual, 256);
-    println!("dual converged: 256 spp, {:.1} s CPU, {:.1} s wall", dual_ref.cpu, dual_ref.wall);
+    let dual_ref = run(&scene, &base, Mode::Dual, conv_spp);
+    println!("dual converged: {conv_spp} spp, {:.1} s CPU, {:.1} s wall", dual_ref.cpu, dual_ref.wall);
     println!();
     println!("| mode | spp | CPU s | wall s | mean px dE00 vs own converged | dE00 of mean vs own | mean px dE00 vs path ref | dE00 of mean vs path ref |");
     println!("|---|---|---|---|---|---|---|---|");
     // (mode, spp, cpu, wall, error vs own converged, error vs path reference)
     let mut rows: Vec<(Mode, u32, f64, f64, f64, f64)> = Vec::new();
-    for mode in [Mode::Dual, Mode::Path] {
+    let modes: &[Mode] = if dual_only { &[Mode::Dual] } else { &[Mode::Dual, Mode::Path] };
+    for &mode in modes {
         let mut spp = 1;
-        while spp <= if mode == Mode::Path { ref_spp / 4 } else { 64 } {
+        while spp <= if mode == Mode::Path { ref_spp / 4 } else if dual_only { 16 } else { 64 } {
             let r = run(&scene, &base, mode, spp);
             let own = if mode == Mode::Path { &reference.out.image } else { &dual_ref.out.image };
             let (e_own, m_own) = errors(&r.out.image, own, &mask);
@@ -140,15 +155,18 @@ fn main() {
     // Dual has "reached its converged error" when its error against the path reference is
     // within 10% of the converged dual's.
     let t_dual_conv = first(Mode::Dual, &|_, r| r <= 1.1 * e_bias);
+    // The strict reading: dual within mean per-pixel dE00 2 of the converged PATH render.
+    let t_dual_ref = first(Mode::Dual, &|_, r| r <= 2.0);
     let show = |name: &str, r: Option<(Mode, u32, f64, f64, f64, f64)>| match r {
         Some((_, spp, cpu, wall, _, _)) => println!("{name}: {spp} spp, {cpu:.2} s CPU, {wall:.2} s wall"),
         None => println!("{name}: not reached in the spp tried"),
     };
     show("path within mean per-pixel dE00 2 of the converged path", t_path);
     show("dual within mean per-pixel dE00 2 of the converged dual", t_dual_own);
+    show("dual within mean per-pixel dE00 2 of the path reference", t_dual_ref);
     show("dual within 10% of its converged error against the path reference", t_dual_conv);
     if let Some(p) = t_path {
-        for (name, d) in [("dE00 2 of own converged", t_dual_own), ("converged error", t_dual_conv)] {
+        for (name, d) in [("dE00 2 of own converged", t_dual_own), ("dE00 2 of the path reference", t_dual_ref), ("converged error", t_dual_conv)] {
             if let Some(d) = d {
                 println!("speed-up of dual ({name}) over path: {:.1}x CPU, {:.1}x wall", p.2 / d.2.max(1e-3), p.3 / d.3.max(1e-3));
             }

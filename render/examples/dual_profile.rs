@@ -16,6 +16,8 @@ fn main() {
     let mut size = 96u32;
     let mut ortho = 5.625;
     let mut spp = 4u32;
+    let mut path_spp = 0u32;
+    let mut rho: Option<f64> = None;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i + 1 < args.len() {
@@ -23,6 +25,8 @@ fn main() {
             "--size" => size = args[i + 1].parse().expect("--size"),
             "--ortho-scale" => ortho = args[i + 1].parse().expect("--ortho-scale"),
             "--spp" => spp = args[i + 1].parse().expect("--spp"),
+            "--path-spp" => path_spp = args[i + 1].parse().expect("--path-spp"),
+            "--rho-e" => rho = Some(args[i + 1].parse().expect("--rho-e")),
             _ => {}
         }
         i += 2;
@@ -30,6 +34,12 @@ fn main() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/swatch10k.json");
     let mut sf = SceneFile::load(std::path::Path::new(path)).expect("scene");
     sf.spec.camera.ortho_scale = Some(ortho);
+    // The bench's brown (rho_p 0.12) unless --rho-e is given.
+    let rho_e = rho.unwrap_or(0.15);
+    for r in &mut sf.spec.regions {
+        r.eumelanin = melanin_render::strand_melanin::Curve::Constant(rho_e);
+        r.pheomelanin = melanin_render::strand_melanin::Curve::Constant(0.12);
+    }
     let ov = Overrides { width: Some(size), height: Some(size), ..Overrides::default() };
     let (scene, base, _) = sf.build(&ov).expect("build");
     let geom = scene.bvh.geometry();
@@ -70,4 +80,70 @@ fn main() {
             out.stats.hair_samples
         );
     }
+    components(&scene);
+    if path_spp > 0 {
+        let st = RenderSettings { mode: Mode::Path, spp: path_spp, ..base.clone() };
+        let (c0, t0) = (cpu_seconds(), Instant::now());
+        let out = render(&scene, &st, &|_, _| {}).expect("render");
+        println!(
+            "path {path_spp} spp: {:.3} s CPU, {:.3} s wall ({} hair samples)",
+            cpu_seconds() - c0,
+            t0.elapsed().as_secs_f64(),
+            out.stats.hair_samples
+        );
+    }
+}
+
+/// Single-threaded timings of the parts of a dual sample at the camera's first hits: the
+/// camera ray, the self-exclusion, the light's fibre count, the shading, and the counts met.
+fn components(scene: &melanin_render::integrator::RenderScene) {
+    let cam = &scene.camera;
+    let light = scene.lights[0].direction;
+    let mut rays = Vec::new();
+    let mut rng = melanin_render::sampling::Rng::new(7, 0);
+    // Pixel order, 4 jittered samples per pixel (coherent like the image loop).
+    for y in 0..cam.height {
+        for x in 0..cam.width {
+            for _ in 0..4 {
+                rays.push(cam.ray(x as f64 + rng.uniform(), y as f64 + rng.uniform()));
+            }
+        }
+    }
+    let t0 = Instant::now();
+    let hits: Vec<_> = rays.iter().filter_map(|&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|h| (h, -d))).collect();
+    let per = |t: Instant, n: usize| t.elapsed().as_secs_f64() / n as f64 * 1e6;
+    println!("components over {} camera rays, {} hits (one thread):", rays.len(), hits.len());
+    println!("  camera ray: {:.2} us per ray", per(t0, rays.len()));
+    let t0 = Instant::now();
+    let ex: Vec<_> = hits.iter().map(|(h, _)| scene.bvh.self_exclusion(h.strand, h.segment, h.point, light)).collect();
+    println!("  self-exclusion: {:.2} us per hit", per(t0, hits.len()));
+    let t0 = Instant::now();
+    let counts: Vec<usize> = hits.iter().zip(&ex).map(|((h, _), e)| scene.bvh.count_crossings(h.point, light, 0.0, f64::INFINITY, Some(*e))).collect();
+    println!("  light count: {:.2} us per hit", per(t0, hits.len()));
+    let t0 = Instant::now();
+    let occ = hits.iter().zip(&ex).filter(|((h, _), e)| scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(**e))).count();
+    println!("  any-hit (for comparison): {:.2} us per hit, {:.3} occluded", per(t0, hits.len()), occ as f64 / hits.len() as f64);
+    let t0 = Instant::now();
+    let mut acc = 0.0;
+    for ((h, wo), n) in hits.iter().zip(&counts) {
+        let sigma = scene.absorption.sigma_a(h.strand, h.t);
+        let f = scene.shading.shade_rgb(light, *wo, h.tangent, sigma, *n as f64);
+        acc += f[0] + f[1] + f[2];
+    }
+    println!("  shade_rgb: {:.2} us per hit (checksum {acc:.6})", per(t0, hits.len()));
+    let mut hist = [0usize; 8];
+    for &n in &counts {
+        hist[match n {
+            0 => 0,
+            1 => 1,
+            2..=3 => 2,
+            4..=7 => 3,
+            8..=15 => 4,
+            16..=31 => 5,
+            32..=63 => 6,
+            _ => 7,
+        }] += 1;
+    }
+    let mean = counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64;
+    println!("  counts: mean {mean:.1}; 0 / 1 / 2-3 / 4-7 / 8-15 / 16-31 / 32-63 / 64+: {hist:?}");
 }

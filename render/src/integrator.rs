@@ -366,14 +366,17 @@ struct PixelResult {
 }
 
 fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, x: u32, y: u32) -> PixelResult {
-    let mut rng = Rng::new(settings.seed, y as u64 * scene.camera.width as u64 + x as u64);
+    // The pixel's generator gives the sample positions' shift (pixel_sample does not advance
+    // it); the path tracer draws from its continuation.
+    let pixel_rng = Rng::new(settings.seed, y as u64 * scene.camera.width as u64 + x as u64);
+    let mut rng = pixel_rng.after_pixel_shift();
     let mut sum = [0.0; 3];
     let mut hits = 0u32;
     let mut t_sum = 0.0;
     // Small per-pixel tally of regions (few regions in practice).
     let mut regions: Vec<(usize, u32)> = Vec::new();
     for s in 0..settings.spp {
-        let (dx, dy) = pixel_sample(s, settings.spp, &mut rng);
+        let (dx, dy) = pixel_sample(s, settings.spp, &pixel_rng);
         let (o, d) = scene.camera.ray(x as f64 + dx, y as f64 + dy);
         let l = match scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) {
             None => scene.background,

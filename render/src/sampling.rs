@@ -80,17 +80,54 @@ pub fn strata_side(spp: u32) -> u32 {
     k
 }
 
-/// Sample `index` (0-based) of `spp` in the unit square: jittered k x k strata first, then
-/// uniform samples for the remainder. Returns a point in [0, 1)^2.
-pub fn pixel_sample(index: u32, spp: u32, rng: &mut Rng) -> (f64, f64) {
-    let k = strata_side(spp);
-    let (u, v) = (rng.uniform(), rng.uniform());
-    if index < k * k {
-        let sx = index % k;
-        let sy = index / k;
-        ((sx as f64 + u) / k as f64, (sy as f64 + v) / k as f64)
-    } else {
-        (u, v)
+/// Sample `index` (0-based) of a pixel, a point in [0, 1)^2: point `index` of the first two
+/// dimensions of the Sobol sequence, a (0, 2)-sequence in base 2, with a random digital shift
+/// (an XOR) per pixel. Every power-of-two prefix of it is a (0, m, 2)-net: one point in each of
+/// 2^m columns, of 2^m rows and of every other elementary box of area 2^-m (for 4 or 16 samples
+/// that includes the 2 x 2 or 4 x 4 squares of jittered strata; for 2, 8, 32 samples, where the
+/// squares do not fit, it still stratifies both axes); the shift keeps that structure and makes
+/// each point uniform on the pixel, so the pixel estimate stays unbiased. Counts that are not a
+/// power of two take the sequence's prefix (still well spread). `spp` is unused (the sequence is
+/// progressive); kept for the callers.
+///
+/// The shift comes from the first two draws of a COPY of `rng`: the generator is not advanced,
+/// so every sample of one pixel uses the same shift. Pass the pixel's own generator, and use
+/// [`Rng::after_pixel_shift`] for the pixel's other random numbers.
+pub fn pixel_sample(index: u32, _spp: u32, rng: &Rng) -> (f64, f64) {
+    let mut r = rng.clone();
+    let shift = ((r.next_u64() >> 32) as u32, (r.next_u64() >> 32) as u32);
+    let (x, y) = sobol_02(index);
+    // 32-bit coordinates: steps of 2^-32 of a pixel.
+    let scale = 1.0 / 4_294_967_296.0;
+    ((x ^ shift.0) as f64 * scale, (y ^ shift.1) as f64 * scale)
+}
+
+/// The first two Sobol dimensions at `index` as 32-bit fractions: the van der Corput radical
+/// inverse (bit reversal) and the second dimension's generator matrix (the Pascal matrix mod 2:
+/// direction numbers v_{k+1} = v_k ^ (v_k >> 1) from v_0 = 2^31).
+fn sobol_02(index: u32) -> (u32, u32) {
+    let mut y = 0u32;
+    let mut v = 1u32 << 31;
+    let mut i = index;
+    while i != 0 {
+        if i & 1 != 0 {
+            y ^= v;
+        }
+        i >>= 1;
+        v ^= v >> 1;
+    }
+    (index.reverse_bits(), y)
+}
+
+impl Rng {
+    /// This generator after the two draws that [`pixel_sample`] takes from a copy of it: the
+    /// pixel's random numbers other than its sample positions (path tracing), independent of
+    /// the shift.
+    pub fn after_pixel_shift(&self) -> Rng {
+        let mut r = self.clone();
+        r.next_u64();
+        r.next_u64();
+        r
     }
 }
 
@@ -196,13 +233,53 @@ mod tests {
         assert_eq!(strata_side(15), 3);
         assert_eq!(strata_side(1), 1);
         assert_eq!(strata_side(0), 0);
-        let mut r = Rng::new(0, 0);
+        let r = Rng::new(0, 0);
         let mut cells = [0; 16];
         for i in 0..16 {
-            let (x, y) = pixel_sample(i, 16, &mut r);
+            let (x, y) = pixel_sample(i, 16, &r);
             cells[(y * 4.0) as usize * 4 + (x * 4.0) as usize] += 1;
         }
         assert!(cells.iter().all(|&c| c == 1), "{cells:?}");
+    }
+
+    #[test]
+    fn pixel_samples_are_nets_and_uniform_over_pixels() {
+        // Every power-of-two prefix: one point per elementary box 2^-a x 2^-(m-a), all a, for
+        // many pixels' shifts.
+        for pixel in 0..50u64 {
+            let r = Rng::new(3, pixel);
+            for m in 0..=6u32 {
+                let n = 1u32 << m;
+                let pts: Vec<(f64, f64)> = (0..n).map(|i| pixel_sample(i, n, &r)).collect();
+                for a in 0..=m {
+                    let (cx, cy) = (1u32 << a, 1u32 << (m - a));
+                    let mut cells = vec![0u32; n as usize];
+                    for &(x, y) in &pts {
+                        assert!((0.0..1.0).contains(&x) && (0.0..1.0).contains(&y));
+                        cells[(y * cy as f64) as usize * cx as usize + (x * cx as f64) as usize] += 1;
+                    }
+                    assert!(cells.iter().all(|&c| c == 1), "pixel {pixel} m {m} a {a}: {cells:?}");
+                }
+            }
+        }
+        // The shift makes each sample uniform: first and second moments over pixels.
+        let n = 20_000;
+        let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
+        for pixel in 0..n {
+            let (x, y) = pixel_sample(5, 8, &Rng::new(1, pixel));
+            (sx, sy, sxx, sxy) = (sx + x, sy + y, sxx + x * x, sxy + x * y);
+        }
+        let n = n as f64;
+        assert!((sx / n - 0.5).abs() < 0.01 && (sy / n - 0.5).abs() < 0.01, "{} {}", sx / n, sy / n);
+        assert!((sxx / n - 1.0 / 3.0).abs() < 0.01 && (sxy / n - 0.25).abs() < 0.01);
+        // The generator is not advanced; the continuation differs from the shift's draws.
+        let r = Rng::new(9, 9);
+        let mut a = r.clone();
+        let mut b = r.after_pixel_shift();
+        let _ = pixel_sample(0, 1, &r);
+        assert_eq!(a.next_u64(), r.clone().next_u64());
+        a.next_u64();
+        assert_eq!(a.next_u64(), b.next_u64());
     }
 
     #[test]
