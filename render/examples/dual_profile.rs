@@ -67,6 +67,10 @@ fn main() {
         }
     }
     time("calibration", &mut || grids.calibrate_visibility(&scene.bvh, &pts));
+    if args.iter().any(|a| a == "--components") {
+        components(&scene);
+        return;
+    }
     for s in [1, spp] {
         let st = RenderSettings { mode: Mode::Dual, spp: s, ..base.clone() };
         let (c0, t0) = (cpu_seconds(), Instant::now());
@@ -109,28 +113,87 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
             }
         }
     }
-    let t0 = Instant::now();
+    let t0 = Instant_now();
     let hits: Vec<_> = rays.iter().filter_map(|&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|h| (h, -d))).collect();
-    let per = |t: Instant, n: usize| t.elapsed().as_secs_f64() / n as f64 * 1e6;
+    // On-CPU time of this thread (ns, /proc/thread-self/schedstat): unlike wall time it does
+    // not count the time other jobs on the shared machine hold the core.
+    fn on_cpu_ns() -> u64 {
+        std::fs::read_to_string("/proc/thread-self/schedstat").ok().and_then(|s| s.split_whitespace().next()?.parse().ok()).unwrap_or(0)
+    }
+    struct T(u64);
+    impl T {
+        fn elapsed(&self) -> std::time::Duration {
+            std::time::Duration::from_nanos(on_cpu_ns() - self.0)
+        }
+    }
+    #[allow(non_snake_case)]
+    fn Instant_now() -> T {
+        T(on_cpu_ns())
+    }
+    let per = |t: T, n: usize| t.elapsed().as_secs_f64() / n as f64 * 1e6;
+    // Best of 5 runs of each part (the machine is shared: the minimum is the robust figure).
+    let best = |f: &dyn Fn() -> f64| (0..5).map(|_| f()).fold(f64::INFINITY, f64::min);
+    let cam_us = best(&|| {
+        let t0 = Instant_now();
+        let n = rays.iter().filter(|&&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).is_some()).count();
+        std::hint::black_box(n);
+        per(t0, rays.len())
+    });
     println!("components over {} camera rays, {} hits (one thread):", rays.len(), hits.len());
-    println!("  camera ray: {:.2} us per ray", per(t0, rays.len()));
-    let t0 = Instant::now();
+    let _ = t0;
+    println!("  camera ray: {cam_us:.2} us per ray");
     let ex: Vec<_> = hits.iter().map(|(h, _)| scene.bvh.self_exclusion(h.strand, h.segment, h.point, light)).collect();
-    println!("  self-exclusion: {:.2} us per hit", per(t0, hits.len()));
-    let t0 = Instant::now();
+    let us = best(&|| {
+        let t0 = Instant_now();
+        for (h, _) in &hits {
+            std::hint::black_box(scene.bvh.self_exclusion(h.strand, h.segment, h.point, light));
+        }
+        per(t0, hits.len())
+    });
+    println!("  self-exclusion: {us:.2} us per hit");
     let counts: Vec<usize> = hits.iter().zip(&ex).map(|((h, _), e)| scene.bvh.count_crossings(h.point, light, 0.0, f64::INFINITY, Some(*e))).collect();
-    println!("  light count: {:.2} us per hit", per(t0, hits.len()));
-    let t0 = Instant::now();
+    let us = best(&|| {
+        let t0 = Instant_now();
+        for ((h, _), e) in hits.iter().zip(&ex) {
+            std::hint::black_box(scene.bvh.count_crossings(h.point, light, 0.0, f64::INFINITY, Some(*e)));
+        }
+        per(t0, hits.len())
+    });
+    println!("  light count: {us:.2} us per hit");
     let occ = hits.iter().zip(&ex).filter(|((h, _), e)| scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(**e))).count();
-    println!("  any-hit (for comparison): {:.2} us per hit, {:.3} occluded", per(t0, hits.len()), occ as f64 / hits.len() as f64);
-    let t0 = Instant::now();
+    let us = best(&|| {
+        let t0 = Instant_now();
+        for ((h, _), e) in hits.iter().zip(&ex) {
+            std::hint::black_box(scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(*e)));
+        }
+        per(t0, hits.len())
+    });
+    println!("  any-hit (for comparison): {us:.2} us per hit, {:.3} occluded", occ as f64 / hits.len() as f64);
     let mut acc = 0.0;
     for ((h, wo), n) in hits.iter().zip(&counts) {
         let sigma = scene.absorption.sigma_a(h.strand, h.t);
         let f = scene.shading.shade_rgb(light, *wo, h.tangent, sigma, *n as f64);
         acc += f[0] + f[1] + f[2];
     }
-    println!("  shade_rgb: {:.2} us per hit (checksum {acc:.6})", per(t0, hits.len()));
+    let us = best(&|| {
+        let t0 = Instant_now();
+        for ((h, wo), n) in hits.iter().zip(&counts) {
+            let sigma = scene.absorption.sigma_a(h.strand, h.t);
+            std::hint::black_box(scene.shading.shade_rgb(light, *wo, h.tangent, sigma, *n as f64));
+        }
+        per(t0, hits.len())
+    });
+    println!("  shade_rgb: {us:.2} us per hit (checksum {acc:.6})");
+    let three = melanin_render::dual_scattering::DualScattering::new(melanin_render::marschner::Marschner::with_residual(scene.shading.model.params, false));
+    let us = best(&|| {
+        let t0 = Instant_now();
+        for ((h, wo), n) in hits.iter().zip(&counts) {
+            let sigma = scene.absorption.sigma_a(h.strand, h.t);
+            std::hint::black_box(three.shade_rgb(light, *wo, h.tangent, sigma, *n as f64));
+        }
+        per(t0, hits.len())
+    });
+    println!("  shade_rgb without the residual lobe (for comparison): {us:.2} us per hit");
     let mut hist = [0usize; 8];
     for &n in &counts {
         hist[match n {

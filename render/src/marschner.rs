@@ -450,55 +450,133 @@ impl Section {
     /// "Residual lobe"), per channel. Even in h, so int_0^{pi/2} A_res(sin g) cos g dg.
     #[inline]
     fn residual_mean<const C: usize>(&self, sigma: &[f64; C]) -> [f64; C] {
-        let mut out = [0.0; C];
-        for &(g, w) in RESIDUAL_GL.iter() {
+        residual_sum(&self.residual_nodes(), sigma)
+    }
+
+    /// Per node of [`RESIDUAL_GL`]: the sigma_a-free factor (1-F)^2 F^2 w cos(gamma), F and the
+    /// chord length.
+    #[inline]
+    fn residual_nodes(&self) -> [(f64, f64, f64); 16] {
+        let mut out = [(0.0, 0.0, 0.0); 16];
+        for (o, &(g, w)) in out.iter_mut().zip(RESIDUAL_GL.iter()) {
             let (sg, cg) = g.sin_cos();
             let f = self.fresnel(cg);
-            let geo = (1.0 - f) * (1.0 - f) * f * f * w * cg;
-            let len = self.chord(sg);
-            for (o, s) in out.iter_mut().zip(sigma) {
-                let t = (-s * len).exp();
-                // F T < 1 always (F < 1 for |gamma| < pi/2 off grazing theta_d, T <= 1); the
-                // floor guards F -> 1 at theta_d = +-pi/2 with sigma_a = 0, where (1-F)^2
-                // vanishes faster than 1 - F T.
-                *o += geo * t * t * t / (1.0 - f * t).max(1e-300);
-            }
+            *o = ((1.0 - f) * (1.0 - f) * f * f * w * cg, f, self.chord(sg));
         }
         out
     }
 }
 
-thread_local! {
-    /// The last residual h-average per thread, keyed by (eta, theta_d, sigma_a of up to three
-    /// channels) bit patterns: N_res does not depend on phi, and the callers that sweep phi at
-    /// a fixed theta_d (the dual-scattering table build, the phi quadratures) would otherwise
-    /// repeat the same 16-point quadrature for every phi.
-    static RESIDUAL_CACHE: std::cell::Cell<([u64; 5], [f64; 3])> = const { std::cell::Cell::new(([u64::MAX; 5], [0.0; 3])) };
+/// The residual h-average from its nodes ([`Section::residual_nodes`]), per channel.
+#[inline]
+fn residual_sum<const C: usize>(nodes: &[(f64, f64, f64); 16], sigma: &[f64; C]) -> [f64; C] {
+    let mut out = [0.0; C];
+    for &(geo, f, len) in nodes.iter() {
+        for (o, s) in out.iter_mut().zip(sigma) {
+            let t = (-s * len).exp();
+            // F T < 1 always (F < 1 for |gamma| < pi/2 off grazing theta_d, T <= 1); the
+            // floor guards F -> 1 at theta_d = +-pi/2 with sigma_a = 0, where (1-F)^2
+            // vanishes faster than 1 - F T.
+            *o += geo * t * t * t / (1.0 - f * t).max(1e-300);
+        }
+    }
+    out
 }
 
-/// [`Section::residual_mean`] through the one-entry cache above (exactly the same values).
+/// The residual lobe's h-average R(theta_d, sigma_a) = 1/2 int A_res(h) dh tabulated once per
+/// model (DESIGN.md section 5: a precomputed table where the physics allows; R is smooth in
+/// both arguments, even in theta_d, and has no roots or caustics), as ln R on nodes uniform in
+/// |theta_d| over [0, TD_MAX] and in v = ln(1 + sigma_a / SIGMA_0) over [0, ln(1 + SIGMA_MAX /
+/// SIGMA_0)], bicubic Catmull-Rom. Why these variables: near grazing gamma F -> 1 and the
+/// factor 1/(1 - F T) makes R fall on a sigma_a scale of (1 - F)/chord ~ 0.01 at small
+/// sigma_a, while for large sigma_a ln R falls linearly in sigma_a; v resolves the first and
+/// ln R makes the second smooth (a relative error of ln R's interpolation is a relative error
+/// of R). Ghost nodes: the mirror image before theta_d = 0 (R is even), a quadratic
+/// extrapolation before v = 0, two computed nodes after each end. The nodes are the direct
+/// 16-point quadrature's values (`Section::residual_mean`). Outside the domain (|theta_d| >
+/// TD_MAX or sigma_a > SIGMA_MAX) the model uses the direct quadrature. Error bound (test
+/// `residual_table_matches_the_quadrature`, over the whole domain at 4 x 4 points per cell,
+/// eta 1.3, 1.55, 2): |R_table - R| <= 1e-4 R(theta_d, 0) everywhere and <= 1e-3 R where
+/// R >= 1e-6 R(theta_d, 0). TD_MAX = 1.3 (74.5 deg): closer to grazing the Fresnel factor of
+/// the outer nodes steepens R in theta_d beyond what 48 rows resolve (1.5 gave 4.5e-3).
+#[derive(Clone, Debug)]
+struct ResidualTable {
+    /// ln R, rows (theta_d) x cols (v) with the ghost nodes: (N_TD + 4) x (N_V + 4), row-major.
+    values: Vec<f64>,
+}
+
+impl ResidualTable {
+    const TD_MAX: f64 = 1.3;
+    const N_TD: usize = 48;
+    const SIGMA_0: f64 = 0.01;
+    const SIGMA_MAX: f64 = 100.0;
+    const N_V: usize = 80;
+    const COLS: usize = Self::N_V + 4;
+    /// The error bound over the domain, asserted by the test: |R_table - R| <= BOUND_ABS
+    /// R(theta_d, 0) everywhere (measured 4.6e-5), and <= BOUND_REL R where R >= 1e-6
+    /// R(theta_d, 0) (measured 4.1e-4).
+    #[cfg(test)]
+    const BOUND_ABS: f64 = 1e-4;
+    #[cfg(test)]
+    const BOUND_REL: f64 = 1e-3;
+
+    fn v_max() -> f64 {
+        (Self::SIGMA_MAX / Self::SIGMA_0).ln_1p()
+    }
+
+    fn build(eta: f64) -> ResidualTable {
+        let h_td = Self::TD_MAX / Self::N_TD as f64;
+        let h_v = Self::v_max() / Self::N_V as f64;
+        let mut values = Vec::with_capacity((Self::N_TD + 4) * Self::COLS);
+        let sigmas: Vec<f64> = (1..Self::COLS).map(|j| Self::SIGMA_0 * ((j - 1) as f64 * h_v).exp_m1()).collect();
+        for i in 0..Self::N_TD + 4 {
+            let td = ((i as f64 - 1.0) * h_td).abs().min(FRAC_PI_2);
+            let nodes = Section::new(eta, td).residual_nodes();
+            let row: Vec<f64> = sigmas.iter().map(|&s| residual_sum(&nodes, &[s])[0].max(1e-300).ln()).collect();
+            values.push(3.0 * row[0] - 3.0 * row[1] + row[2]);
+            values.extend_from_slice(&row);
+        }
+        ResidualTable { values }
+    }
+
+    /// R at (|theta_d|, sigma_a >= 0) per channel, or None outside the domain.
+    #[inline]
+    fn lookup<const C: usize>(&self, theta_d: f64, sigma: &[f64; C]) -> Option<[f64; C]> {
+        let td = theta_d.abs();
+        if !(td <= Self::TD_MAX) || sigma.iter().any(|&s| !(s <= Self::SIGMA_MAX)) {
+            return None;
+        }
+        let u = td * (Self::N_TD as f64 / Self::TD_MAX);
+        let i0 = (u as usize).min(Self::N_TD);
+        let wi = catmull_rom(u - i0 as f64);
+        let inv_h_v = Self::N_V as f64 / Self::v_max();
+        let mut out = [0.0; C];
+        for (o, &s) in out.iter_mut().zip(sigma) {
+            let v = (s.max(0.0) / Self::SIGMA_0).ln_1p() * inv_h_v;
+            let j0 = (v as usize).min(Self::N_V);
+            let wj = catmull_rom(v - j0 as f64);
+            let mut acc = 0.0;
+            for (a, &w_a) in wi.iter().enumerate() {
+                let row = &self.values[(i0 + a) * Self::COLS + j0..][..4];
+                acc += w_a * (wj[0] * row[0] + wj[1] * row[1] + wj[2] * row[2] + wj[3] * row[3]);
+            }
+            *o = acc.exp();
+        }
+        Some(out)
+    }
+}
+
+/// Catmull-Rom weights of the four nodes around t in [0, 1] (from the node before to the
+/// second after).
 #[inline]
-fn residual_mean_cached<const C: usize>(sec: &Section, theta_d: f64, sigma: &[f64; C]) -> [f64; C] {
-    if C > 3 {
-        return sec.residual_mean(sigma);
-    }
-    let mut key = [u64::MAX; 5];
-    key[0] = sec.eta.to_bits();
-    key[1] = theta_d.to_bits();
-    for (k, s) in key[2..].iter_mut().zip(sigma) {
-        *k = s.to_bits();
-    }
-    let (ck, cv) = RESIDUAL_CACHE.with(|c| c.get());
-    let mut out = [0.0; C];
-    if ck == key {
-        out.copy_from_slice(&cv[..C]);
-        return out;
-    }
-    out = sec.residual_mean(sigma);
-    let mut v = [0.0; 3];
-    v[..C].copy_from_slice(&out);
-    RESIDUAL_CACHE.with(|c| c.set((key, v)));
-    out
+fn catmull_rom(t: f64) -> [f64; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    [
+        0.5 * (-t3 + 2.0 * t2 - t),
+        0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+        0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+        0.5 * (t3 - t2),
+    ]
 }
 
 /// Cube root, for the Cardano branch: an exponent-thirds first guess (~5 bits) and three
@@ -907,6 +985,9 @@ pub struct Marschner {
     /// The residual lobe p >= 3 is included (module doc, "Residual lobe"; default true,
     /// [`Marschner::with_residual`]).
     residual: bool,
+    /// The residual lobe's h-average, tabulated (None while the energy table is built, and
+    /// for a model without the lobe): [`ResidualTable`].
+    residual_table: Option<std::sync::Arc<ResidualTable>>,
 }
 
 impl Marschner {
@@ -921,7 +1002,10 @@ impl Marschner {
             params,
             residual: true,
             energy: EnergyScale::identity(),
+            residual_table: None,
         };
+        // The table first: the energy normalisation then integrates the model as evaluated.
+        m.residual_table = Some(std::sync::Arc::new(ResidualTable::build(m.params.eta)));
         m.energy = EnergyScale::build(&m);
         m
     }
@@ -933,6 +1017,7 @@ impl Marschner {
         let mut m = Marschner::new(params);
         if m.residual != residual {
             m.residual = residual;
+            m.residual_table = None;
             m.energy = EnergyScale::identity();
             m.energy = EnergyScale::build(&m);
         }
@@ -1097,7 +1182,24 @@ impl Marschner {
             return 0.0;
         }
         let sec = Section::new(self.params.eta, theta_d.clamp(-FRAC_PI_2, FRAC_PI_2));
-        sec.residual_mean(&[sigma_a.max(0.0)])[0] / TAU
+        self.residual_mean(&sec, theta_d.clamp(-FRAC_PI_2, FRAC_PI_2), &[sigma_a.max(0.0)])[0] / TAU
+    }
+
+    /// The residual h-average R(theta_d, sigma_a) per channel (sigma_a >= 0): the table
+    /// ([`ResidualTable`], error <= 1e-4 of R(theta_d, 0)) inside its domain, the direct
+    /// 16-point quadrature outside it (and while the energy table is built).
+    #[inline]
+    fn residual_mean<const C: usize>(&self, sec: &Section, theta_d: f64, sigma: &[f64; C]) -> [f64; C] {
+        let Some(table) = self.residual_table.as_ref() else { return sec.residual_mean(sigma) };
+        // Per channel, so that a channel's value never depends on the others'.
+        let mut out = [0.0; C];
+        for (o, &s) in out.iter_mut().zip(sigma) {
+            *o = match table.lookup(theta_d, &[s]) {
+                Some(v) => v[0],
+                None => sec.residual_mean(&[s])[0],
+            };
+        }
+        out
     }
 
     /// S_res = M_TRT N_res / cos^2(theta_d) (1/sr): the residual lobe's share of the TRT slot
@@ -1164,7 +1266,7 @@ impl Marschner {
                 acc
             };
             if self.residual {
-                let res = residual_mean_cached(&sec, theta_d, &sigma);
+                let res = self.residual_mean(&sec, theta_d, &sigma);
                 for (o, r) in out[2].iter_mut().zip(res) {
                     *o += r / TAU;
                 }
@@ -1384,6 +1486,44 @@ mod tests {
             core.energy.d[j45] < 1.0,
             "the core table is scaled at 44.5 deg"
         );
+    }
+
+    #[test]
+    fn residual_table_matches_the_quadrature() {
+        // The whole table domain at 4 x 4 points per cell (node points and off-node ones),
+        // against the direct 16-point quadrature; beyond the domain the model uses the
+        // quadrature itself.
+        let (mut worst_abs, mut worst_rel) = (0.0f64, 0.0f64);
+        for &eta in &[1.3, 1.55, 2.0] {
+            let m = Marschner::new(FiberParams { eta, ..FiberParams::default() });
+            let table = m.residual_table.as_ref().expect("table");
+            let (nt, nx) = (4 * ResidualTable::N_TD, 4 * ResidualTable::N_V);
+            for i in 0..=nt {
+                let td = ResidualTable::TD_MAX * i as f64 / nt as f64;
+                let r0 = Section::new(eta, td).residual_mean(&[0.0])[0];
+                for j in 0..=nx {
+                    let v = ResidualTable::v_max() * j as f64 / nx as f64;
+                    let sig = (ResidualTable::SIGMA_0 * v.exp_m1()).min(ResidualTable::SIGMA_MAX);
+                    let exact = Section::new(eta, td).residual_mean(&[sig])[0];
+                    for sign in [1.0, -1.0] {
+                        let tab = table.lookup(sign * td, &[sig]).expect("inside the domain")[0];
+                        let e = (tab - exact).abs();
+                        worst_abs = worst_abs.max(e / r0);
+                        if exact >= 1e-6 * r0 {
+                            worst_rel = worst_rel.max(e / exact);
+                        }
+                    }
+                }
+            }
+            // Outside: the quadrature exactly.
+            let sec = Section::new(eta, 1.35);
+            assert_eq!(m.residual_mean(&sec, 1.35, &[0.3]), sec.residual_mean(&[0.3]));
+            let sec = Section::new(eta, 0.4);
+            assert_eq!(m.residual_mean(&sec, 0.4, &[150.0]), sec.residual_mean(&[150.0]));
+        }
+        eprintln!("residual table: worst error {worst_abs:.2e} of R(theta_d, 0), {worst_rel:.2e} relative where R >= 1e-6 R(theta_d, 0)");
+        assert!(worst_abs <= ResidualTable::BOUND_ABS, "{worst_abs:e}");
+        assert!(worst_rel <= ResidualTable::BOUND_REL, "{worst_rel:e}");
     }
 
     #[test]
