@@ -407,6 +407,54 @@ impl Bvh {
         })
     }
 
+    /// min(count, `cap`) of [`Bvh::count_crossings`], exactly, stopping the traversal as soon
+    /// as `cap` distinct strands have been entered: merged crossings per strand are at least
+    /// one, so `cap` distinct strands prove count >= cap. `cap` 1 is the any-hit test
+    /// [`Bvh::occluded`]; 0 returns 0.
+    pub fn count_crossings_capped(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>, cap: usize) -> usize {
+        match cap {
+            0 => return 0,
+            1 => return self.occluded(o, dir, tmin, tmax, exclude) as usize,
+            usize::MAX => return self.count_crossings(o, dir, tmin, tmax, exclude),
+            _ => {}
+        }
+        thread_local! {
+            static SCRATCH: std::cell::RefCell<Vec<(u32, f64, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        SCRATCH.with(|cell| {
+            let mut ivs = cell.borrow_mut();
+            ivs.clear();
+            let mut distinct = 0usize;
+            let mut t_lim = tmax;
+            self.traverse(o, dir, tmin, &mut t_lim, |pi, _| {
+                if distinct >= cap {
+                    return None;
+                }
+                let c = &self.prims[pi];
+                let (t_in, t_out) = c.interval(o, dir)?;
+                if t_out <= tmin || t_in >= tmax {
+                    return None;
+                }
+                if let Some(e) = exclude {
+                    if c.strand as usize == e.strand && t_in <= e.t_exit {
+                        return None;
+                    }
+                }
+                if !ivs.iter().any(|iv| iv.0 == c.strand) {
+                    distinct += 1;
+                }
+                ivs.push((c.strand, t_in, t_out));
+                // Enough: shrinking the limit to tmin ends the traversal.
+                (distinct >= cap).then_some(tmin)
+            });
+            if distinct >= cap {
+                cap
+            } else {
+                count_merged(&mut ivs).min(cap)
+            }
+        })
+    }
+
     fn collect_intervals(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>, ivs: &mut Vec<(u32, f64, f64)>) {
         let mut t_lim = tmax;
         self.traverse(o, dir, tmin, &mut t_lim, |pi, _| {
@@ -840,6 +888,9 @@ mod tests {
             }
             let brute = count_merged(&mut ivs);
             assert_eq!(bvh.count_crossings(o, d, 0.0, tmax, None), brute);
+            for cap in [0, 1, 2, 3, 5, 8, usize::MAX] {
+                assert_eq!(bvh.count_crossings_capped(o, d, 0.0, tmax, None, cap), brute.min(cap), "cap {cap}");
+            }
             assert_eq!(bvh.occluded(o, d, 0.0, tmax, None), brute > 0);
         }
     }

@@ -991,6 +991,54 @@ impl DualScattering {
         self.terms_with(a, sigma_a, n_fibres, None, true)
     }
 
+    /// How many fibres toward the light need counting at light inclination `theta_i` (rad)
+    /// for absorption `sigma_a` (per channel) so that shading with min(n, cap) fibres instead
+    /// of n is within `bound` (module doc, "Shading"):
+    /// * d_f = 0 (global multiple scattering off): 1. With n >= 1 the direct share D is 0 and
+    ///   the scattered terms have weight (T_f - D) d_f = 0, so every n >= 1 shades the same:
+    ///   only "occluded or not" matters, exactly;
+    /// * otherwise the smallest n_max >= 1 with a_f^n_max <= `bound` in every channel (a_f at
+    ///   `theta_i`). For n >= n_max the direct share D is 0 and the scattered terms have the
+    ///   weight (T_f - D) d_f = d_f a_f^n <= d_f `bound`; the caller shades such points with
+    ///   n = infinity (T_f = 0: that light dropped), which darkens by at most `bound` d_f times
+    ///   the scattered light's shading (f_s^scatter + d_b f_back^scatter) cos(theta_i) of
+    ///   unattenuated light (at sigma_f^2 = n beta_f^2), and never brightens. For a_f = 0 this
+    ///   is 1 (exact), for a_f = 1 no cap.
+    ///
+    /// `bound` <= 0 (or NaN) asks for exact counts: no cap unless d_f = 0. `usize::MAX` means
+    /// "count everything".
+    pub fn count_cap(&self, theta_i: f64, sigma_a: [f64; 3], bound: f64) -> usize {
+        if self.d_f == 0.0 {
+            return 1;
+        }
+        if !(bound > 0.0) {
+            return usize::MAX;
+        }
+        if bound >= 1.0 {
+            return 1;
+        }
+        let ti = clamp_theta(theta_i);
+        let a = sigma_a
+            .iter()
+            .map(|&s| self.table.averages(ti, s).a_f)
+            .fold(0.0f64, |m, v| if v.is_nan() { m } else { m.max(v.clamp(0.0, 1.0)) });
+        if a >= 1.0 {
+            return usize::MAX;
+        }
+        if a <= 0.0 {
+            return 1;
+        }
+        // Smallest integer n >= 1 with n ln a <= ln bound; ceil of the ratio (both logs < 0),
+        // nudged up one when rounding leaves a^n just above the bound.
+        let n = (bound.ln() / a.ln()).ceil().max(1.0);
+        let n = if a.powf(n) > bound { n + 1.0 } else { n };
+        if n >= 1e9 {
+            usize::MAX
+        } else {
+            n as usize
+        }
+    }
+
     /// T_f, sigma_f^2 and D at light inclination `theta_i` for `n_fibres` crossed.
     pub fn forward_for(&self, theta_i: f64, sigma_a: f64, n_fibres: f64) -> Forward {
         let av = self.table.averages(clamp_theta(theta_i), sigma_a);

@@ -146,6 +146,13 @@ pub struct RenderSettings {
     pub ambient_count: FibreCount,
     /// Voxel budget of each density grid.
     pub grid_voxels: usize,
+    /// `dual` with `FibreCount::Rays`: the light's fibre count stops at the cap of
+    /// [`DualScattering::count_cap`] for this bound (the light through that many fibres is at
+    /// most `count_bound` of the unattenuated light in every channel; the radiance then differs
+    /// from exact counting by at most `count_bound` d_f times the scattered light's shading).
+    /// 0 (the default): exact counts, except that with d_f = 0 (global scattering off) the
+    /// count is an any-hit test, which is exact.
+    pub count_bound: f64,
 }
 
 impl Default for RenderSettings {
@@ -160,6 +167,7 @@ impl Default for RenderSettings {
             ambient_directions: 16,
             ambient_count: FibreCount::Grid,
             grid_voxels: 200_000,
+            count_bound: 0.0,
         }
     }
 }
@@ -174,6 +182,9 @@ impl RenderSettings {
         }
         if self.ambient_directions == 0 || self.ambient_directions > 256 {
             return Err(format!("render.ambient_directions must be in 1..=256, got {}", self.ambient_directions));
+        }
+        if !(self.count_bound >= 0.0 && self.count_bound < 1.0) {
+            return Err(format!("render.count_bound must be in [0, 1), got {}", self.count_bound));
         }
         if self.grid_voxels < 64 {
             return Err(format!("render.grid_voxels must be at least 64, got {}", self.grid_voxels));
@@ -430,7 +441,21 @@ fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hi
             }
             _ => {
                 let n = match settings.fibre_count {
-                    FibreCount::Rays => scene.bvh.count_crossings(x, wi, 0.0, f64::INFINITY, Some(ex)) as f64,
+                    FibreCount::Rays => {
+                        let cap = if settings.count_bound > 0.0 || scene.shading.d_f == 0.0 {
+                            scene.shading.count_cap(wi.dot(u).clamp(-1.0, 1.0).asin(), sigma, settings.count_bound)
+                        } else {
+                            usize::MAX
+                        };
+                        let n = scene.bvh.count_crossings_capped(x, wi, 0.0, f64::INFINITY, Some(ex), cap);
+                        // At the cap the light through the fibres is dropped (n = infinity:
+                        // T_f = 0): it is at most the bound (or, with d_f = 0, weightless).
+                        if cap != usize::MAX && n >= cap {
+                            f64::INFINITY
+                        } else {
+                            n as f64
+                        }
+                    }
                     FibreCount::Grid => {
                         // The grid's mean can be fractional and a little off at the surface;
                         // an exact any-hit ray decides lit vs shadowed, so a shadowed point
@@ -577,6 +602,89 @@ mod tests {
     use super::*;
     use crate::bvh::FiberGeometry;
     use crate::camera::Projection;
+
+    #[test]
+    fn capped_light_counts_change_the_image_within_the_bound() {
+        use crate::dual_scattering::TableResolution;
+        use crate::light::DirectionalLight;
+        // A thick swatch (16 layers of fibres along y) lit from behind, so that the light's
+        // counts exceed the cap at many points; brown hair.
+        let mut rng = Rng::new(5, 0);
+        let mut g = FiberGeometry::new();
+        for _ in 0..300 {
+            let (x, z) = (-2.0 + 4.0 * rng.uniform(), -1.6 * rng.uniform());
+            let pts: Vec<DVec3> = (0..9).map(|i| DVec3::new(x + 0.1 * (i as f64 * 0.9 + z).sin(), -2.0 + 0.5 * i as f64, z)).collect();
+            let t: Vec<f64> = (0..9).map(|i| i as f64 / 8.0).collect();
+            g.push_strand(&pts, &t, 0.04);
+        }
+        let res = TableResolution { n_theta: 31, n_sigma: 16, n_theta_d: 16, n_phi: 40, n_window: 10, n_theta_r: 90, ..Default::default() };
+        let scene = RenderScene {
+            bvh: Bvh::build(g),
+            camera: Camera::look_at(DVec3::new(0.0, 0.0, 20.0), DVec3::ZERO, DVec3::Y, Projection::Orthographic { height: 3.0 }, 32, 32).unwrap(),
+            lights: vec![DirectionalLight { direction: DVec3::new(0.2, 0.3, -0.9).normalize(), irradiance: [4.0; 3] }],
+            ambient: [0.0; 3],
+            background: [0.0; 3],
+            shading: DualScattering::with_resolution(Marschner::new(Default::default()), res),
+            absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.2, 0.1))),
+        };
+        let bound = 1e-3;
+        let base = RenderSettings { spp: 2, ..RenderSettings::default() };
+        let exact = render(&scene, &base, &|_, _| {}).unwrap();
+        let capped = render(&scene, &RenderSettings { count_bound: bound, ..base.clone() }, &|_, _| {}).unwrap();
+        // The cap is reached at many camera hits (else this test would prove nothing).
+        let light = scene.lights[0].direction;
+        let (mut hits, mut over) = (0, 0);
+        for py in 0..32 {
+            for px in 0..32 {
+                let (o, d) = scene.camera.ray(px as f64 + 0.5, py as f64 + 0.5);
+                if let Some(h) = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) {
+                    let ex = scene.bvh.self_exclusion(h.strand, h.segment, h.point, light);
+                    let n = scene.bvh.count_crossings(h.point, light, 0.0, f64::INFINITY, Some(ex));
+                    let sigma = scene.absorption.sigma_a(h.strand, h.t);
+                    let cap = scene.shading.count_cap(light.dot(h.tangent).asin(), sigma, bound);
+                    hits += 1;
+                    over += (n > cap) as usize;
+                }
+            }
+        }
+        assert!(hits > 300 && over > hits / 10 && over < hits, "{over} of {hits} hits beyond the cap");
+        // Dropping the light beyond the cap can only darken, per shading point by at most
+        // bound d_f E times the scattered shading of unattenuated light
+        // (DualScattering::count_cap; asserted per point in tests/dual_scattering.rs). On the
+        // image: at most bound d_f E G, G the largest scattered shading per unit weight over
+        // a 10-degree grid of angles and n in 1..=40 (times 2 for the grid's gaps).
+        let ds = &scene.shading;
+        let sigma = crate::absorption::sigma_a_rho(0.2, 0.1);
+        let mut g_max = 0.0f64;
+        for ti in (-80..=80).step_by(10) {
+            for tr in (-80..=80).step_by(10) {
+                for phi in (0..=180).step_by(10) {
+                    let a = crate::marschner::FiberAngles { theta_i: (ti as f64).to_radians(), theta_r: (tr as f64).to_radians(), phi: (phi as f64).to_radians() };
+                    for n in 1..=40 {
+                        for &sc in &sigma {
+                            let t = ds.terms(&a, sc, n as f64);
+                            let w = (t.transmittance - t.direct_fraction) * ds.d_f;
+                            if w > 0.0 {
+                                g_max = g_max.max((t.scattered_forward + t.scattered_back) / w);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let limit = bound * ds.d_f * 4.0 * 2.0 * g_max;
+        let (mut worst, mut mean) = (0.0f64, 0.0);
+        for (a, b) in exact.image.pixels.iter().zip(&capped.image.pixels) {
+            for c in 0..3 {
+                assert!(b[c] <= a[c] + 1e-15, "capped {} above exact {}", b[c], a[c]);
+                worst = worst.max(a[c] - b[c]);
+                mean += a[c] / (3.0 * 1024.0);
+            }
+        }
+        eprintln!("count cap {bound}: {over} of {hits} hits capped; largest pixel change {worst:.3e} (limit {limit:.3e}), mean pixel {mean:.3e}");
+        assert!(worst > 0.0, "the cap changed nothing");
+        assert!(worst <= limit, "{worst} > {limit}");
+    }
 
     #[test]
     fn visible_bounds_hold_every_camera_hit_and_crop_the_hair() {

@@ -903,3 +903,56 @@ fn reflected_radiance_falls_as_eumelanin_grows() {
         "near-white rise {worst_white:?}"
     );
 }
+
+#[test]
+fn count_cap_keeps_the_shading_within_its_bound() {
+    // For n beyond the cap, shading with the cap differs from shading with n by at most
+    // bound d_f times the scattered light's shading at T_f = 1 (DualScattering::count_cap).
+    let ds = dual();
+    let bound = 1e-3;
+    let mut capped = 0;
+    for &(rho_e, rho_p) in &[(0.02, 0.02), (0.07, 0.06), (0.2, 0.1), (0.5, 0.05)] {
+        let sigma = sigma_a_rho(rho_e, rho_p);
+        for ti in (-80..=80).step_by(20) {
+            for tr in (-80..=80).step_by(20) {
+                for phi in (0..=180).step_by(30) {
+                    let a = FiberAngles { theta_i: deg(ti as f64), theta_r: deg(tr as f64), phi: deg(phi as f64) };
+                    let cap = ds.count_cap(a.theta_i, sigma, bound);
+                    assert!(cap >= 1);
+                    for c in 0..3 {
+                        let tf = ds.forward_for(a.theta_i, sigma[c], cap as f64).transmittance;
+                        assert!(tf <= bound * (1.0 + 1e-12), "T_f {tf} at the cap {cap}");
+                    }
+                    if cap > 60 {
+                        continue;
+                    }
+                    for n in [cap + 1, cap + 3, 2 * cap + 5] {
+                        capped += 1;
+                        for c in 0..3 {
+                            // Counts at or beyond the cap are shaded with n = infinity.
+                            let full = ds.terms(&a, sigma[c], n as f64);
+                            let dropped = ds.terms(&a, sigma[c], f64::INFINITY);
+                            // The scattered shading per unit weight (T_f - D) d_f.
+                            let g = (full.scattered_forward + full.scattered_back) / ((full.transmittance - full.direct_fraction) * ds.d_f).max(1e-300);
+                            let diff = full.total() - dropped.total();
+                            assert!(diff >= -1e-15, "dropping brightened: {diff}");
+                            assert!(diff <= bound * ds.d_f * g * (1.0 + 1e-9) + 1e-15, "rho {rho_e} n {n} cap {cap}: {diff} > {}", bound * ds.d_f * g);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(capped > 1000, "{capped}");
+    // d_f = 0: every n >= 1 shades the same, so the cap 1 is exact.
+    let mut off = ds.clone();
+    off.d_f = 0.0;
+    let sigma = sigma_a_rho(0.07, 0.06);
+    assert_eq!(off.count_cap(0.3, sigma, 0.0), 1);
+    let (wi, wo, u) = (glam::DVec3::new(0.3, 0.5, 0.8), glam::DVec3::new(-0.2, 0.1, 1.0), glam::DVec3::Y);
+    for n in [2.0, 5.0, 40.0, f64::INFINITY] {
+        assert_eq!(off.shade_rgb(wi, wo, u, sigma, n), off.shade_rgb(wi, wo, u, sigma, 1.0));
+    }
+    // No bound: no cap.
+    assert_eq!(ds.count_cap(0.3, sigma, 0.0), usize::MAX);
+}
