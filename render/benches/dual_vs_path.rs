@@ -17,8 +17,12 @@
 //!
 //! Printed: one table row per render, then the figures of the README: the time path tracing
 //! needs to come within mean per-pixel Delta E00 2 of its converged image, the time dual mode
-//! needs to come within 2 of its own converged image, their ratio, and the remaining difference
-//! between converged dual and converged path.
+//! needs to come within 2 of its own converged image (and of the path reference: the strict
+//! reading), their ratios, and the remaining difference between converged dual and converged
+//! path. Rows under `--repeat-below` CPU seconds (default 30) are rendered `--repeats` times
+//! (default 3) and keep the least CPU and wall time (the image is the same: same seed).
+//! `--dual-only` skips path tracing (iteration; the reference is then a dual render), and
+//! `--conv-spp N` sets the converged dual's samples (256).
 use melanin_render::image_io::{delta_e00, Image};
 use melanin_render::integrator::{render, Mode, RenderOutput, RenderScene, RenderSettings};
 use melanin_render::scene::{Overrides, SceneFile};
@@ -67,6 +71,8 @@ fn main() {
     let mut seed = 11u64;
     let mut dual_only = false;
     let mut conv_spp = 256u32;
+    let mut repeats = 3u32;
+    let mut repeat_below = 30.0f64;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -80,6 +86,8 @@ fn main() {
             "--rho-p" => rho = Some((rho.map_or(0.0, |r| r.0), v.parse().expect("--rho-p R"))),
             "--seed" => seed = v.parse().expect("--seed N"),
             "--conv-spp" => conv_spp = v.parse().expect("--conv-spp N"),
+            "--repeats" => repeats = v.parse::<u32>().expect("--repeats N").max(1),
+            "--repeat-below" => repeat_below = v.parse().expect("--repeat-below CPU_SECONDS"),
             "--dual-only" => {
                 // Iteration aid: no path renders; the reference columns then hold the errors
                 // against the converged dual as well.
@@ -138,7 +146,18 @@ fn main() {
     for &mode in modes {
         let mut spp = 1;
         while spp <= if mode == Mode::Path { ref_spp / 4 } else if dual_only { 16 } else { 64 } {
-            let r = run(&scene, &base, mode, spp);
+            // Short renders are repeated (same seed: the same image) and the least CPU and wall
+            // time kept: on the shared machine a single sub-second figure moves by tens of
+            // percent with the other jobs' load. Renders over `repeat_below` CPU seconds run
+            // once (their relative noise is small).
+            let mut r = run(&scene, &base, mode, spp);
+            if r.cpu < repeat_below {
+                for _ in 1..repeats {
+                    let again = run(&scene, &base, mode, spp);
+                    r.cpu = r.cpu.min(again.cpu);
+                    r.wall = r.wall.min(again.wall);
+                }
+            }
             let own = if mode == Mode::Path { &reference.out.image } else { &dual_ref.out.image };
             let (e_own, m_own) = errors(&r.out.image, own, &mask);
             let (e_ref, m_ref) = errors(&r.out.image, &reference.out.image, &mask);
