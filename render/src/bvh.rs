@@ -266,6 +266,13 @@ pub struct Exclude {
     pub t_exit: f64,
 }
 
+thread_local! {
+    // The interval buffer of the counting queries, reused between calls: one shadow ray
+    // through a thick swatch meets dozens of capsules, and an allocation per ray would cost
+    // more than the counting.
+    static SCRATCH: std::cell::RefCell<Vec<(u32, f64, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Bounding volume hierarchy over the capsules of a [`FiberGeometry`].
 pub struct Bvh {
     geometry: FiberGeometry,
@@ -372,16 +379,7 @@ impl Bvh {
             if found {
                 return None;
             }
-            let c = &self.prims[pi];
-            let (t_in, t_out) = c.interval(o, dir)?;
-            if t_out <= tmin || t_in >= t_lim {
-                return None;
-            }
-            if let Some(e) = exclude {
-                if c.strand as usize == e.strand && t_in <= e.t_exit {
-                    return None;
-                }
-            }
+            self.entered(pi, o, dir, tmin, t_lim, exclude)?;
             // A ray starting inside another strand's capsule is occluded by it too.
             found = true;
             // Shrinking the limit to tmin stops the traversal.
@@ -394,11 +392,6 @@ impl Bvh {
     /// same strand whose intervals overlap are one crossing. A strand the origin lies inside
     /// (other than the excluded one) counts as one crossing.
     pub fn count_crossings(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>) -> usize {
-        thread_local! {
-            // Reused between calls: one shadow ray through a thick swatch meets dozens of
-            // capsules, and an allocation per ray would cost more than the counting.
-            static SCRATCH: std::cell::RefCell<Vec<(u32, f64, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
-        }
         SCRATCH.with(|cell| {
             let mut ivs = cell.borrow_mut();
             ivs.clear();
@@ -418,9 +411,6 @@ impl Bvh {
             usize::MAX => return self.count_crossings(o, dir, tmin, tmax, exclude),
             _ => {}
         }
-        thread_local! {
-            static SCRATCH: std::cell::RefCell<Vec<(u32, f64, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
-        }
         SCRATCH.with(|cell| {
             let mut ivs = cell.borrow_mut();
             ivs.clear();
@@ -430,20 +420,11 @@ impl Bvh {
                 if distinct >= cap {
                     return None;
                 }
-                let c = &self.prims[pi];
-                let (t_in, t_out) = c.interval(o, dir)?;
-                if t_out <= tmin || t_in >= tmax {
-                    return None;
-                }
-                if let Some(e) = exclude {
-                    if c.strand as usize == e.strand && t_in <= e.t_exit {
-                        return None;
-                    }
-                }
-                if !ivs.iter().any(|iv| iv.0 == c.strand) {
+                let iv = self.entered(pi, o, dir, tmin, tmax, exclude)?;
+                if !ivs.iter().any(|v| v.0 == iv.0) {
                     distinct += 1;
                 }
-                ivs.push((c.strand, t_in, t_out));
+                ivs.push(iv);
                 // Enough: shrinking the limit to tmin ends the traversal.
                 (distinct >= cap).then_some(tmin)
             });
@@ -458,19 +439,26 @@ impl Bvh {
     fn collect_intervals(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>, ivs: &mut Vec<(u32, f64, f64)>) {
         let mut t_lim = tmax;
         self.traverse(o, dir, tmin, &mut t_lim, |pi, _| {
-            let c = &self.prims[pi];
-            let (t_in, t_out) = c.interval(o, dir)?;
-            if t_out <= tmin || t_in >= tmax {
-                return None;
-            }
-            if let Some(e) = exclude {
-                if c.strand as usize == e.strand && t_in <= e.t_exit {
-                    return None;
-                }
-            }
-            ivs.push((c.strand, t_in, t_out));
+            ivs.push(self.entered(pi, o, dir, tmin, tmax, exclude)?);
             None
         });
+    }
+
+    /// (strand, t_in, t_out) of capsule `pi` when the ray is inside it somewhere in
+    /// (tmin, t_hi) and it is not the excluded part of a strand.
+    #[inline]
+    fn entered(&self, pi: usize, o: DVec3, dir: DVec3, tmin: f64, t_hi: f64, exclude: Option<Exclude>) -> Option<(u32, f64, f64)> {
+        let c = &self.prims[pi];
+        let (t_in, t_out) = c.interval(o, dir)?;
+        if t_out <= tmin || t_in >= t_hi {
+            return None;
+        }
+        if let Some(e) = exclude {
+            if c.strand as usize == e.strand && t_in <= e.t_exit {
+                return None;
+            }
+        }
+        Some((c.strand, t_in, t_out))
     }
 
     /// For a ray leaving segment `seg` of `strand` from a point on or inside its tube (the

@@ -1011,7 +1011,7 @@ impl DualScattering {
         if self.d_f == 0.0 {
             return 1;
         }
-        if !(bound > 0.0) {
+        if bound.is_nan() || bound <= 0.0 {
             return usize::MAX;
         }
         if bound >= 1.0 {

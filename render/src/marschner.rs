@@ -543,7 +543,7 @@ impl ResidualTable {
     #[inline]
     fn lookup<const C: usize>(&self, theta_d: f64, sigma: &[f64; C]) -> Option<[f64; C]> {
         let td = theta_d.abs();
-        if !(td <= Self::TD_MAX) || sigma.iter().any(|&s| !(s <= Self::SIGMA_MAX)) {
+        if td.is_nan() || td > Self::TD_MAX || sigma.iter().any(|&s| s.is_nan() || s > Self::SIGMA_MAX) {
             return None;
         }
         let u = td * (Self::N_TD as f64 / Self::TD_MAX);

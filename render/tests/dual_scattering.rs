@@ -919,8 +919,8 @@ fn count_cap_keeps_the_shading_within_its_bound() {
                     let a = FiberAngles { theta_i: deg(ti as f64), theta_r: deg(tr as f64), phi: deg(phi as f64) };
                     let cap = ds.count_cap(a.theta_i, sigma, bound);
                     assert!(cap >= 1);
-                    for c in 0..3 {
-                        let tf = ds.forward_for(a.theta_i, sigma[c], cap as f64).transmittance;
+                    for &sc in &sigma {
+                        let tf = ds.forward_for(a.theta_i, sc, cap as f64).transmittance;
                         assert!(tf <= bound * (1.0 + 1e-12), "T_f {tf} at the cap {cap}");
                     }
                     if cap > 60 {
@@ -928,10 +928,10 @@ fn count_cap_keeps_the_shading_within_its_bound() {
                     }
                     for n in [cap + 1, cap + 3, 2 * cap + 5] {
                         capped += 1;
-                        for c in 0..3 {
+                        for &sc in &sigma {
                             // Counts at or beyond the cap are shaded with n = infinity.
-                            let full = ds.terms(&a, sigma[c], n as f64);
-                            let dropped = ds.terms(&a, sigma[c], f64::INFINITY);
+                            let full = ds.terms(&a, sc, n as f64);
+                            let dropped = ds.terms(&a, sc, f64::INFINITY);
                             // The scattered shading per unit weight (T_f - D) d_f.
                             let g = (full.scattered_forward + full.scattered_back) / ((full.transmittance - full.direct_fraction) * ds.d_f).max(1e-300);
                             let diff = full.total() - dropped.total();
