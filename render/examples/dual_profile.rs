@@ -41,7 +41,11 @@ fn main() {
         r.pheomelanin = melanin_render::strand_melanin::Curve::Constant(0.12);
     }
     let ov = Overrides { width: Some(size), height: Some(size), ..Overrides::default() };
-    let (scene, base, _) = sf.build(&ov).expect("build");
+    let (mut scene, base, _) = sf.build(&ov).expect("build");
+    if args.iter().any(|a| a == "--no-ambient") {
+        // What the ambient term costs: the same renders without it (no grids either).
+        scene.ambient = [0.0; 3];
+    }
     let geom = scene.bvh.geometry();
     let time = |name: &str, f: &mut dyn FnMut()| {
         let (c0, t0) = (cpu_seconds(), Instant::now());
