@@ -25,9 +25,9 @@
 //!
 //! **Skips.** Each skip is measured against the same setting without it: the time it saves
 //! (the median over rounds of the paired difference of the two runs) and the error it adds (Delta E00 between the two images, which
-//! share every camera sample; for fits the largest rho difference). Skipping the direct TT or
-//! TRT lobe has no switch in the integrator yet: its error is measured exactly by splitting
-//! the render ([`melanin_render::planner::split_light`]), its saving cannot be measured.
+//! share every camera sample; for fits the largest rho difference). Every skip is the switch a
+//! planned render uses ([`Term::switch_off`]; the direct TT and TRT lobes through
+//! `DualScattering::direct_lobes`).
 use crate::fit::{run_fit, FitState};
 use crate::photo::Photo;
 use crate::physics::RenderPhysics;
@@ -239,12 +239,7 @@ fn run_render(sf: &SceneFile, size: u32, v: &RSet, bound: f64) -> Result<RenderR
         settings.ambient_directions = k;
     }
     for t in &v.off {
-        match t {
-            Term::Ambient => scene.ambient = [0.0; 3],
-            Term::Global => scene.shading.d_f = 0.0,
-            Term::Backscatter => scene.shading.d_b = 0.0,
-            _ => return Err(format!("{} cannot be switched off in the integrator", t.name())),
-        }
+        t.switch_off(&mut scene);
     }
     let out = integrator::render(&scene, &settings, &|_, _| {})?;
     let seconds = t.elapsed().as_secs_f64();
@@ -648,7 +643,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             }
         }
         if !sc.name.starts_with("head zoom") {
-            for t in [Term::Ambient, Term::Global, Term::Backscatter] {
+            for t in [Term::Ambient, Term::Global, Term::Backscatter, Term::DirectTT, Term::DirectTRT] {
                 sets.push(RSet { off: vec![t], ..RSet::new("terms", format!("{} off, {def_spp} spp", t.name()), def_spp) });
             }
         }
@@ -731,7 +726,9 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                     let note = match t {
                         Term::Global => "applied as d_f = 0: its terms are not evaluated, but shadow rays still count crossings (a hook would use any-hit rays)".to_string(),
                         Term::Backscatter => "applied as d_b = 0".to_string(),
-                        _ => "ambient = 0: no ambient density grids, no ambient shading".to_string(),
+                        Term::DirectTT => "applied as direct_lobes[TT] = false: the lobe is not computed in the direct single scattering".to_string(),
+                        Term::DirectTRT => "applied as direct_lobes[TRT] = false: the lobe (and the residual p >= 3) is not computed in the direct single scattering".to_string(),
+                        Term::Ambient => "ambient = 0: no ambient density grids, no ambient shading".to_string(),
                     };
                     skips.push(skip(t.name().into(), dec, est, es, bound, note));
                 }
@@ -784,56 +781,6 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                     ));
                 }
                 _ => {}
-            }
-        }
-        // Direct TT and TRT: the exact split of the default render.
-        if !sc.name.starts_with("head zoom") {
-            let b = planner::build_scene(&sc.sf, &ov, Cull::Off, TableResolution::default()).map_err(|e| e.to_string())?;
-            let split = planner::split_light(&b.scene, &b.settings)?;
-            let mut no_amb = b.scene;
-            no_amb.ambient = [0.0; 3];
-            let check = integrator::render(&no_amb, &b.settings, &|_, _| {})?;
-            let dev = check.image.pixels.iter().zip(&split.light).map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max);
-            if dev > 1e-9 {
-                notes.push(format!("render {}: the light split differs from the integrator by {dev:.2e}: the TT/TRT rows are approximate", sc.name));
-            }
-            for (t, l) in [(Term::DirectTT, 1usize), (Term::DirectTRT, 2usize)] {
-                let img: Vec<[f64; 3]> = rdef.out.image.pixels.iter().zip(&split.lobes[l]).map(|(p, s)| [0, 1, 2].map(|c| p[c] - s[c])).collect();
-                let (dec, est, _) = decision(t);
-                rows.push(Row {
-                    side: "render",
-                    scene: sc.name.into(),
-                    family: "terms",
-                    setting: format!("{} off, {def_spp} spp (time: no switch)", t.name()),
-                    seconds: t_def,
-                    runs: vec![],
-                    error: regress::image_delta_e(&rref.out.image.pixels, &img, &cov, gain),
-                    unit: "dE00",
-                    error_truth: None,
-                    reference: false,
-                    pareto: false,
-                    detail: "error from the exact split; time of the default (no lobe switch to measure)".into(),
-                });
-                skips.push(SkipRow {
-                    side: "render",
-                    skip: t.name().into(),
-                    scene: sc.name.into(),
-                    planner: dec,
-                    estimate: est,
-                    estimated_saving: None,
-                    radiance_change: Some(mean_change(&rdef.out.image.pixels, &img, &cov)),
-                    bound: Some(opts.bound),
-                    seconds_without: Some(t_def),
-                    seconds_with: None,
-                    saved_seconds: None,
-                    saved_percent: None,
-                    error_added: regress::image_delta_e(&rdef.out.image.pixels, &img, &cov, gain),
-                    unit: "dE00",
-                    truth_without: None,
-                    truth_with: None,
-                    error_in_std: None,
-                    note: format!("error measured exactly by splitting the render (split vs integrator: max {dev:.1e}); saving not measurable: the integrator has no lobe switch"),
-                });
             }
         }
         let _ = ref_runs;
@@ -1084,7 +1031,7 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         truth_without: None,
         truth_with: None,
         error_in_std: None,
-        note: "not a fit-side option: the surrogate tabulates the whole model and the render crate has no lobe switch (see the render-side TT row for its share)".into(),
+        note: "not a fit-side option: the fitter evaluates the model only to build its surrogate tables (a few ms of a fit, like the deep-layer cut above, which saves nothing measurable); skipping a lobe there would save nothing and bias the fit. See the render-side TT rows".into(),
     });
 
     mark_pareto(&mut rows);

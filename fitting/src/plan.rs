@@ -17,9 +17,11 @@
 //!   Off by default: `melanin bench` measures no saving from it (the light tables take a few
 //!   ms of a fit), and the plan says so; the bench still measures it.
 //!
-//! TT under front light, the other render-side skip, is not a fit-side option: the fitter's
-//! tables hold the whole model, and a lobe switch in the render crate's dual scattering does
-//! not exist yet. `melanin bench` measures the time and the error of every skip here.
+//! TT under front light, a render-side skip (`DualScattering::direct_lobes`), is not a
+//! fit-side option: the fitter evaluates the model only to build its surrogate tables (a few ms
+//! of a fit, where the deep-layer cut above saves nothing measurable), so leaving a lobe out
+//! would save nothing and bias the fit. `melanin bench` measures the time and the error of
+//! every skip here.
 use crate::binning::t_of;
 use crate::fit::FitState;
 use crate::photo::Photo;

@@ -156,6 +156,7 @@ fn main() {
         table,
         d_f: 0.7,
         d_b: 0.7,
+        direct_lobes: [true; 3],
     };
     let calls = 200_000;
     let mut acc = 0.0;

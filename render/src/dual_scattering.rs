@@ -936,6 +936,19 @@ pub struct DualScattering {
     pub d_f: f64,
     /// d_b (paper: 0.7).
     pub d_b: f64,
+    /// The lobes [R, TT, TRT] of the direct single scattering (default all true; TRT's slot
+    /// includes the residual lobe p >= 3). A lobe set to false is left out of D f_s cos(theta_i),
+    /// the single scattering of the light that crosses no fibre, and is not computed
+    /// ([`Marschner::lobes_rgb_masked`]): the render planner's direct TT / TRT skips. It changes
+    /// nothing else, on purpose: the table's averages (a_f, a_b, their shifts and widths), the
+    /// global term's f_s^scatter (N^G windows) and the local backscatter describe multiple
+    /// scattering through fibres that scatter with every lobe (a skip of the first bounce toward
+    /// the camera does not change the physics of the light that reaches x through other fibres),
+    /// and the ambient environment is shaded from those averages. Honoured by `shade`,
+    /// `shade_rgb` and `terms`, i.e. in `dual` mode; `single` mode (the integrator evaluates the
+    /// Marschner model directly: it shows single scattering unsimplified) and `path` mode ignore
+    /// it, and the planner skips lobes only in `dual` mode.
+    pub direct_lobes: [bool; 3],
 }
 
 impl DualScattering {
@@ -952,6 +965,7 @@ impl DualScattering {
             table,
             d_f: DENSITY_FORWARD,
             d_b: DENSITY_BACK,
+            direct_lobes: [true; 3],
         }
     }
 
@@ -975,7 +989,11 @@ impl DualScattering {
         let a = FiberAngles::from_directions(wi, wo, tangent);
         // The direct single scattering shares its root solving across the channels.
         let direct = if n_fibres.is_nan() || n_fibres < 1.0 {
-            Some(self.model.lobes_rgb(&a, sigma_a))
+            Some(if self.direct_lobes == [true; 3] {
+                self.model.lobes_rgb(&a, sigma_a)
+            } else {
+                self.model.lobes_rgb_masked(&a, sigma_a, self.direct_lobes)
+            })
         } else {
             None
         };
@@ -1046,7 +1064,13 @@ impl DualScattering {
             sigma_f_sq: fw.sigma_f_sq,
         };
         if all || fw.direct_fraction > 0.0 {
-            let fs = single.unwrap_or_else(|| self.model.eval(&angles, sigma_a));
+            let fs = single.unwrap_or_else(|| {
+                if self.direct_lobes == [true; 3] {
+                    self.model.eval(&angles, sigma_a)
+                } else {
+                    self.model.eval_masked(&angles, sigma_a, self.direct_lobes)
+                }
+            });
             t.direct_single = fw.direct_fraction * fs * cos_i;
             t.direct_back = fw.direct_fraction * self.d_b * f_back(&b, ti, tr, 0.0) * cos_i;
         }

@@ -1322,21 +1322,43 @@ impl Marschner {
         [0, 1, 2].map(|c| s[0][c] + s[1][c] + s[2][c])
     }
 
-    fn lobes_n<const C: usize>(&self, a: &FiberAngles, sigma: [f64; C]) -> [[f64; C]; 3] {
+    /// [`Marschner::lobes_rgb`] with a lobe mask `[R, TT, TRT]`: a lobe whose flag is false is
+    /// 0 and is not computed (no root solving, Fresnel, attenuation or M_p for it; TRT's slot
+    /// includes the residual lobe, which goes with it). With every flag true the result equals
+    /// `lobes_rgb` bit for bit. The render planner's direct-lobe skips use it through
+    /// `DualScattering::direct_lobes`.
+    pub fn lobes_rgb_masked(&self, a: &FiberAngles, sigma_a: [f64; 3], lobes: [bool; 3]) -> [[f64; 3]; 3] {
+        self.lobes_n_masked(a, sigma_a, lobes)
+    }
+
+    /// [`Marschner::eval`] with a lobe mask (see [`Marschner::lobes_rgb_masked`]): the sum of
+    /// the lobes whose flag is true, 1/sr.
+    pub fn eval_masked(&self, a: &FiberAngles, sigma_a: f64, lobes: [bool; 3]) -> f64 {
+        let s = self.lobes_n_masked(a, [sigma_a], lobes);
+        s[0][0] + s[1][0] + s[2][0]
+    }
+
+    /// S_p per lobe for the lobes of `which` (the others 0, not computed); `lobes_n` is it
+    /// with every lobe (one implementation: an optimisation here serves both).
+    fn lobes_n_masked<const C: usize>(&self, a: &FiberAngles, sigma: [f64; C], which: [bool; 3]) -> [[f64; C]; 3] {
         let ti = a.theta_i.clamp(-FRAC_PI_2, FRAC_PI_2);
         let tr = a.theta_r.clamp(-FRAC_PI_2, FRAC_PI_2);
         let td = 0.5 * (tr - ti);
         let cos_td = td.cos();
         let inv_cos2 = 1.0 / (cos_td * cos_td).max(COS2_THETA_D_MIN);
         let geo = inv_cos2 * self.energy.at(ti) * self.energy.at(tr);
-        let mut n = self.azimuthal_all(td, a.phi, sigma, [true; 3]);
-        for lobe in Lobe::ALL {
+        let mut n = self.azimuthal_all(td, a.phi, sigma, which);
+        for lobe in Lobe::ALL.into_iter().filter(|l| which[l.index()]) {
             let m = self.longitudinal_unscaled(lobe, ti, tr, 0.0) * geo;
             for v in n[lobe.index()].iter_mut() {
                 *v *= m;
             }
         }
         n
+    }
+
+    fn lobes_n<const C: usize>(&self, a: &FiberAngles, sigma: [f64; C]) -> [[f64; C]; 3] {
+        self.lobes_n_masked(a, sigma, [true; 3])
     }
 }
 

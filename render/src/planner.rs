@@ -27,13 +27,17 @@
 //! at most 1% per channel). `melanin bench` measures every skip's real time saving and the
 //! Delta E00 it adds against a full render.
 //!
-//! What the existing renderer API can apply ([`RenderPlan::apply`]): ambient off
-//! (`RenderScene::ambient = 0`, which also skips the ambient density grids), global multiple
-//! scattering off (`DualScattering::d_f = 0`: its terms are then not evaluated, but the shadow
-//! rays still count crossings), local backscatter off (`DualScattering::d_b = 0`), and culling
-//! ([`build_planned`], which builds the scene from the culled strands). Skipping the direct TT
-//! or TRT lobe needs a lobe mask in the integrator that does not exist yet: the plan reports
-//! such a lobe as negligible ([`TermDecision::negligible`]) but keeps it.
+//! What a render applying the plan switches off ([`RenderPlan::apply`], [`Term::switch_off`]):
+//! ambient (`RenderScene::ambient = 0`, which also skips the ambient density grids), global
+//! multiple scattering (`DualScattering::d_f = 0`: its terms are then not evaluated, but the
+//! shadow rays still count crossings), local backscatter (`DualScattering::d_b = 0`), the direct
+//! TT or TRT lobe (`DualScattering::direct_lobes`: the lobe is left out of the light's direct
+//! single scattering and not computed, TRT with the residual lobe p >= 3; the dual-scattering
+//! table's averages, the global term's spread lobes, the backscatter and the ambient shading
+//! are multiple-scattering physics of fibres that scatter with every lobe and do not change),
+//! and culling ([`build_planned`], which builds the scene from the culled strands). Lobes are
+//! skipped in `dual` mode only: `single` mode shows Marschner's single scattering unsimplified
+//! and `path` mode is the reference ([`Term::applicable`]).
 //!
 //! `melanin render --plan` / `--explain` and `melanin bench` render `build_planned(.., true)`:
 //! the scene the plan describes, never a separate dry computation.
@@ -135,9 +139,41 @@ impl Term {
             Term::Ambient => "ambient",
         }
     }
-    /// Whether [`RenderPlan::apply`] can switch it off with the renderer's current API.
-    pub fn applicable(self) -> bool {
-        !matches!(self, Term::DirectTT | Term::DirectTRT)
+    /// Whether a render in `mode` can switch it off ([`Term::switch_off`]): every term in
+    /// `dual` mode; in `single` mode the ambient only (global and backscatter are not part of
+    /// it, and its direct lobes are Marschner's unsimplified: `DualScattering::direct_lobes`
+    /// is a dual-mode switch); nothing in `path` mode (the reference is never simplified).
+    pub fn applicable(self, mode: Mode) -> bool {
+        match mode {
+            Mode::Dual => true,
+            Mode::Single => self == Term::Ambient,
+            Mode::Path => false,
+        }
+    }
+
+    /// Switches the term off in a built scene: ambient = 0 (which also skips the ambient
+    /// density grids), d_f = 0 (global multiple scattering), d_b = 0 (local backscatter), or the
+    /// direct lobe's flag in `DualScattering::direct_lobes` (TT: 1, TRT: 2).
+    pub fn switch_off(self, scene: &mut RenderScene) {
+        match self {
+            Term::Ambient => scene.ambient = [0.0; 3],
+            Term::Global => scene.shading.d_f = 0.0,
+            Term::Backscatter => scene.shading.d_b = 0.0,
+            Term::DirectTT => scene.shading.direct_lobes[1] = false,
+            Term::DirectTRT => scene.shading.direct_lobes[2] = false,
+        }
+    }
+
+    /// Whether the term is already off in the scene (or not part of `mode`).
+    pub fn is_off(self, scene: &RenderScene, mode: Mode) -> bool {
+        let single = mode == Mode::Single;
+        match self {
+            Term::Ambient => scene.ambient.iter().all(|&v| v == 0.0),
+            Term::Global => single || scene.shading.d_f == 0.0,
+            Term::Backscatter => single || scene.shading.d_b == 0.0,
+            Term::DirectTT => !scene.shading.direct_lobes[1],
+            Term::DirectTRT => !scene.shading.direct_lobes[2],
+        }
     }
 }
 
@@ -146,7 +182,7 @@ impl Term {
 pub struct TermDecision {
     pub term: Term,
     /// Skipped by the plan (and so not evaluated by the render that applies it: only terms the
-    /// renderer can switch off, [`Term::applicable`], are ever skipped).
+    /// render can switch off in its mode, [`Term::applicable`], are ever skipped).
     pub skip: bool,
     /// Within the bound on its own (share and p95), whether or not the plan skips it.
     pub negligible: bool,
@@ -212,19 +248,12 @@ impl RenderPlan {
         self.terms.iter().any(|d| d.term == t && d.skip)
     }
 
-    /// Applies the term skips the renderer's API allows (module doc): ambient, global,
-    /// backscatter. Returns the terms it could not apply.
-    pub fn apply(&self, scene: &mut RenderScene) -> Vec<Term> {
-        let mut not = Vec::new();
+    /// Applies the term skips ([`Term::switch_off`] for every skipped term; culling is applied
+    /// by [`build_planned`], before the BVH is built).
+    pub fn apply(&self, scene: &mut RenderScene) {
         for d in self.terms.iter().filter(|d| d.skip) {
-            match d.term {
-                Term::Ambient => scene.ambient = [0.0; 3],
-                Term::Global => scene.shading.d_f = 0.0,
-                Term::Backscatter => scene.shading.d_b = 0.0,
-                t => not.push(t),
-            }
+            d.term.switch_off(scene);
         }
-        not
     }
 
     /// The decisions in words (`--explain`): each skip or keep with its reason, the bound it
@@ -306,22 +335,33 @@ impl RenderPlan {
 
 /// Cost model of the planner's estimated savings: the work per camera hit on the hair, in units
 /// of one light's (an exact shadow ray through the BVH and the dual-scattering shading).
-/// Measured with `melanin bench --quick` (docs/regress.md says how to re-measure): switching
-/// the ambient environment off (16 directions from the density grids) saved 47-49% of the
-/// render time on the front and dark swatches, so one grid direction costs
-/// [`AMBIENT_DIR_COST`] = 0.06 of a light (a direction traced exactly, [`FibreCount::Rays`],
-/// about 1). Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved
-/// nothing measurable (-1% to -10%, within the timing noise): their parts of the shading are a
-/// few table reads, and the shadow ray that counts fibres is traced either way (an any-hit ray
-/// for d_f = 0 would change that; it does not exist yet), so their cost is 0 and the planner
-/// keeps them even where they are negligible.
+/// Fitted from the skips table of `melanin bench --quick` (docs/regress.md "Re-measuring":
+/// each constant from its row's measured saving s, the fraction of the render's wall time):
+///
+/// * [`AMBIENT_DIR_COST`] a, one ambient direction read from the density grids: the ambient
+///   row of a one-light scene with 16 directions saves s = 16 a / (1 + 16 a), so
+///   a = s / (16 (1 - s)). A direction traced exactly ([`FibreCount::Rays`]) costs about 1.
+/// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light (root solving,
+///   Fresnel, attenuation and M_p of that lobe; TRT's includes the residual lobe's h-average):
+///   evaluated only where the light crosses no fibre (the probe's lit fraction f), so a
+///   one-light scene with ambient a saves s = c f / (1 + 16 a) and c = s (1 + 16 a) / f.
+/// * Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved nothing
+///   measurable (within the timing noise): their parts of the shading are a few table reads,
+///   and the shadow ray that counts fibres is traced either way (an any-hit ray for d_f = 0
+///   would change that; it does not exist yet), so their cost is 0 and the planner keeps them
+///   even where they are negligible.
+///
+/// The model leaves out the fixed set-up (strands, BVH, table, grids), so it overstates the
+/// saving of small renders a little and understates nothing.
 pub const AMBIENT_DIR_COST: f64 = 0.06;
+pub const TT_COST: f64 = 0.05;
+pub const TRT_COST: f64 = 0.15;
 pub const GLOBAL_COST: f64 = 0.0;
 pub const BACKSCATTER_COST: f64 = 0.0;
 
 /// Estimated saving of skipping `term`, as a fraction of the render's wall time (cost model
-/// above).
-pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettings) -> f64 {
+/// above); `lit_fraction` is the share of (camera hit, light) pairs whose light crosses no fibre.
+pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettings, lit_fraction: f64) -> f64 {
     use crate::integrator::FibreCount;
     let lights = scene.lights.len() as f64;
     let has_ambient = scene.ambient.iter().any(|&v| v > 0.0);
@@ -331,11 +371,13 @@ pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettin
     if total <= 0.0 {
         return 0.0;
     }
+    let lit = lit_fraction.clamp(0.0, 1.0);
     let part = match term {
         Term::Ambient => ambient,
         Term::Global => lights * GLOBAL_COST,
         Term::Backscatter => lights * BACKSCATTER_COST,
-        Term::DirectTT | Term::DirectTRT => 0.0,
+        Term::DirectTT => lights * lit * TT_COST,
+        Term::DirectTRT => lights * lit * TRT_COST,
     };
     part / total
 }
@@ -547,13 +589,7 @@ pub fn build_planned(sf: &SceneFile, overrides: &Overrides, opts: &PlanOptions, 
     plan.culling = b.culling.take();
     plan.estimated_saving += plan.culling.as_ref().map_or(0.0, |c| c.estimated_saving());
     if apply {
-        let not = plan.apply(&mut b.scene);
-        if !not.is_empty() {
-            plan.notes.push(format!(
-                "{} decided but not applied: the integrator has no switch for single lobes",
-                not.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ")
-            ));
-        }
+        plan.apply(&mut b.scene);
     }
     Ok(BuiltPlanned { built: b, plan })
 }
@@ -575,6 +611,8 @@ pub struct HitParts {
     pub backscatter: [f64; 3],
     /// Upper bound of the ambient environment's radiance (unoccluded).
     pub ambient_max: [f64; 3],
+    /// Lights that reach the hit crossing no fibre (where the direct lobes are evaluated).
+    pub lit: f64,
 }
 
 /// The radiance parts at the camera hits of a probe grid of `probe` x `probe` rays (pixel-cell
@@ -600,6 +638,7 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
                 let wi = light.direction;
                 let ex = scene.bvh.self_exclusion(hit.strand, hit.segment, x, wi);
                 let nf = scene.bvh.count_crossings(x, wi, 0.0, f64::INFINITY, Some(ex)) as f64;
+                hp.lit += (nf < 1.0) as u8 as f64;
                 let a = FiberAngles::from_directions(wi, wo, u);
                 let lobes = ds.model.lobes_rgb(&a, sigma);
                 let cos_i = a.theta_i.cos().max(0.0);
@@ -679,7 +718,7 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
     // upper bound for the ambient's own share: both conservative.
     let light = |p: &HitParts| p.light;
     let with_amb = |p: &HitParts| [0, 1, 2].map(|c| p.light[c] + p.ambient_max[c]);
-    let single_mode = settings.mode == Mode::Single;
+    let lit_fraction = parts.iter().map(|p| p.lit).sum::<f64>() / (parts.len() as f64 * scene.lights.len().max(1) as f64);
     let mut budget = opts.bound;
     for term in Term::ALL {
         let (share, p95) = match term {
@@ -690,19 +729,15 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
             Term::DirectTRT => shares(&parts, |p| p.direct_trt, light),
         };
         let top = share.iter().copied().fold(0.0, f64::max);
-        let off_already = match term {
-            Term::Ambient => scene.ambient.iter().all(|&v| v == 0.0),
-            Term::Global => single_mode || scene.shading.d_f == 0.0,
-            Term::Backscatter => single_mode || scene.shading.d_b == 0.0,
-            _ => false,
-        };
+        let off_already = term.is_off(scene, settings.mode);
+        let applicable = term.applicable(settings.mode);
         let negligible = top <= opts.bound && p95 <= P95_FACTOR * opts.bound;
-        let saving = if term.applicable() && !off_already { estimated_saving(term, scene, settings) } else { 0.0 };
+        let saving = if applicable && !off_already { estimated_saving(term, scene, settings, lit_fraction) } else { 0.0 };
         let (skip, reason) = if off_already {
             (false, "already off in this scene or mode".to_string())
-        } else if negligible && !term.applicable() {
+        } else if negligible && !applicable {
             // Never a skip the render would not make: the plan is what runs.
-            (false, format!("{} within the bound, but kept: the integrator has no switch for single lobes", why(term, scene)))
+            (false, format!("{} within the bound, but kept: {} mode shows it unsimplified", why(term, scene), settings.mode.name()))
         } else if negligible && saving <= 0.0 {
             // An error for no gain: the shadow ray that counts fibres is traced either way.
             (false, format!("{} within the bound, but kept: skipping it saves no measurable time (melanin bench)", why(term, scene)))
@@ -738,9 +773,9 @@ fn why(term: Term, scene: &RenderScene) -> String {
 /// An exact split of a `dual`-mode render with exact shadow-ray counts (`FibreCount::Rays`):
 /// per pixel, the lights' whole contribution and the direct R, TT and TRT lobes within it, at
 /// the integrator's own camera samples (the same generator streams and stratification), so that
-/// `image - lobe` is the render without that lobe's direct single scattering. `melanin bench`
-/// uses it to measure the error of skipping a lobe while the integrator has no lobe switch, and
-/// checks `light` against a render without ambient (they must agree to rounding).
+/// `image - lobe` is the render without that lobe's direct single scattering. An independent
+/// check of the lobe mask (`DualScattering::direct_lobes`, which the tests compare with it) and
+/// of the planner's lobe shares.
 pub struct LightSplit {
     /// What the integrator renders without the ambient environment: the lights' contribution,
     /// and the background seen by samples that miss the hair.
@@ -911,12 +946,12 @@ mod tests {
         assert!(plan.skips(Term::Ambient), "{}", plan.explain());
         assert!(plan.estimated_saving > 0.0);
         for d in &plan.terms {
-            assert!(!d.skip || d.term.applicable(), "{:?} skipped without a switch", d.term);
+            assert!(!d.skip || d.term.applicable(settings.mode), "{:?} skipped without a switch", d.term);
             assert!(!d.skip || d.saving > 0.0, "{:?} skipped for no saving", d.term);
         }
         assert!(plan.skipped_share <= opts.bound);
         let mut planned = scene(0.0006);
-        assert!(plan.apply(&mut planned).is_empty());
+        plan.apply(&mut planned);
         let mean = |sc: &RenderScene| {
             let o = render(sc, &settings, &|_, _| {}).unwrap();
             let (mut m, mut n) = ([0.0; 3], 0.0);
@@ -937,5 +972,126 @@ mod tests {
         }
         // A strong one (20%) is kept.
         assert!(!plan_terms(&scene(0.6), &settings, &opts).skips(Term::Ambient));
+    }
+
+    /// Mean radiance over the pixels with coverage >= 0.5.
+    fn hair_mean(o: &crate::integrator::RenderOutput) -> [f64; 3] {
+        let (mut m, mut n) = ([0.0; 3], 0.0);
+        for (p, &c) in o.image.pixels.iter().zip(&o.coverage) {
+            if c >= 0.5 {
+                for k in 0..3 {
+                    m[k] += p[k];
+                }
+                n += 1.0;
+            }
+        }
+        m.map(|v| v / n)
+    }
+
+    #[test]
+    fn lobe_mask_removes_exactly_the_split_lobe() {
+        // The split (unmasked lobes_rgb, an independent computation) says what each direct
+        // lobe adds; the masked render must be the full one minus that lobe, pixel by pixel.
+        use crate::integrator::{render, FibreCount, RenderSettings};
+        // A light from behind and above the hair: every lobe reaches the camera.
+        let back_lit = || {
+            let mut s = swatch_scene(120, 24, 2.0, 0.0, (0.15, 0.05));
+            s.lights[0].direction = DVec3::new(0.3, 0.6, -0.75).normalize();
+            s
+        };
+        let scene = back_lit();
+        let settings = RenderSettings { spp: 4, fibre_count: FibreCount::Rays, ..RenderSettings::default() };
+        let split = split_light(&scene, &settings).unwrap();
+        let mut lobes_seen = [0.0f64; 3];
+        for (l, term) in [(1usize, Term::DirectTT), (2, Term::DirectTRT)] {
+            let mut masked = back_lit();
+            term.switch_off(&mut masked);
+            assert!(term.is_off(&masked, Mode::Dual));
+            let out = render(&masked, &settings, &|_, _| {}).unwrap();
+            for i in 0..out.image.pixels.len() {
+                for c in 0..3 {
+                    let want = split.light[i][c] - split.lobes[l][i][c];
+                    let got = out.image.pixels[i][c];
+                    assert!((got - want).abs() <= 1e-9 * (1.0 + want.abs()), "{term:?} pixel {i}: {got} vs {want}");
+                    lobes_seen[l] += split.lobes[l][i][c];
+                }
+            }
+        }
+        assert!(lobes_seen[1] > 0.0 && lobes_seen[2] > 0.0, "the lobes must contribute here (else the test proves nothing): {lobes_seen:?}");
+    }
+
+    #[test]
+    fn a_planned_tt_skip_is_the_masked_render_and_stays_within_its_share() {
+        use crate::integrator::render;
+        // A side light (90 deg from the view) on brown hair: TT reaches the camera only from
+        // the swatch's edges (0.5% of the mean), so the plan skips it.
+        let scene = || {
+            let mut s = swatch_scene(150, 32, 3.0, 0.0, (0.2, 0.1));
+            s.lights[0].direction = DVec3::new(0.9, 0.3, 0.0).normalize();
+            s
+        };
+        let settings = RenderSettings { spp: 2, ..RenderSettings::default() };
+        let opts = PlanOptions::default();
+        let plan = plan_terms(&scene(), &settings, &opts);
+        assert!(plan.skips(Term::DirectTT), "{}", plan.explain());
+        let tt = plan.terms.iter().find(|d| d.term == Term::DirectTT).unwrap();
+        assert!(tt.saving > 0.0);
+        let mut planned = scene();
+        plan.apply(&mut planned);
+        // By hand: exactly the plan's skips.
+        let mut by_hand = scene();
+        for d in plan.terms.iter().filter(|d| d.skip) {
+            d.term.switch_off(&mut by_hand);
+        }
+        assert!(!by_hand.shading.direct_lobes[1]);
+        let (a, b) = (render(&planned, &settings, &|_, _| {}).unwrap(), render(&by_hand, &settings, &|_, _| {}).unwrap());
+        assert!(a.image.pixels == b.image.pixels, "the planned render differs from the masked one");
+        // The TT skip alone changes the hair's mean by at most its estimated share (probe)
+        // plus a tenth of the bound (the probe samples cell centres, the image every pixel),
+        // and by at most the bound.
+        let full = hair_mean(&render(&scene(), &settings, &|_, _| {}).unwrap());
+        let mut tt_off = scene();
+        Term::DirectTT.switch_off(&mut tt_off);
+        let off = hair_mean(&render(&tt_off, &settings, &|_, _| {}).unwrap());
+        let top = tt.share.iter().copied().fold(0.0, f64::max);
+        assert!(top > 0.1 * opts.bound, "TT must contribute here (else the test proves nothing): share {top}");
+        for c in 0..3 {
+            let change = (full[c] - off[c]) / full[c];
+            assert!(change >= 0.0, "a lobe adds light");
+            assert!(change <= top + 0.1 * opts.bound && change <= opts.bound, "channel {c}: TT skip changed the mean by {change:.5}, share {top:.5}, bound {}", opts.bound);
+        }
+    }
+
+    #[test]
+    fn lobe_shares_track_the_measured_change_where_the_lobe_matters() {
+        // Where TRT is well above the bound the plan keeps it, and its estimated share is within
+        // a factor 1.5 of what switching it off really changes (so the estimate used for small
+        // lobes is the right quantity, not a loose bound).
+        use crate::integrator::render;
+        let scene = || swatch_scene(150, 32, 3.0, 0.0, (0.12, 0.05));
+        let settings = RenderSettings { spp: 2, ..RenderSettings::default() };
+        let plan = plan_terms(&scene(), &settings, &PlanOptions::default());
+        let trt = plan.terms.iter().find(|d| d.term == Term::DirectTRT).unwrap();
+        assert!(!trt.skip, "{}", plan.explain());
+        let full = hair_mean(&render(&scene(), &settings, &|_, _| {}).unwrap());
+        let mut off = scene();
+        Term::DirectTRT.switch_off(&mut off);
+        let off = hair_mean(&render(&off, &settings, &|_, _| {}).unwrap());
+        for c in 0..3 {
+            let change = (full[c] - off[c]) / full[c];
+            assert!(change > 0.02, "channel {c}: TRT changes the mean by only {change:.4}: choose hair where it matters");
+            let ratio = trt.share[c] / change;
+            assert!((1.0 / 1.5..=1.5).contains(&ratio), "channel {c}: estimated share {:.4} vs measured {change:.4}", trt.share[c]);
+        }
+    }
+
+    #[test]
+    fn single_and_path_modes_never_skip_a_lobe() {
+        let scene = swatch_scene(150, 32, 3.0, 0.0, (0.2, 0.1));
+        for mode in [Mode::Single, Mode::Path] {
+            let settings = RenderSettings { spp: 2, mode, ..RenderSettings::default() };
+            let plan = plan_terms(&scene, &settings, &PlanOptions::default());
+            assert!(!plan.skips(Term::DirectTT) && !plan.skips(Term::DirectTRT), "{mode:?}: {}", plan.explain());
+        }
     }
 }
