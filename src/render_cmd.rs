@@ -101,9 +101,6 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let t0 = Instant::now();
     let planning = args.plan || args.bound.is_some() || args.explain.is_some();
     let (scene, settings, strands, segments, region_colours) = if planning {
-        if args.aov {
-            return Err(CliError::usage("--aov cannot be combined with --plan/--bound/--explain yet (the planner's scene build has no region colours); render the AOVs without the planner"));
-        }
         let opts = PlanOptions { bound: args.bound.unwrap_or(planner::DEFAULT_BOUND), ..PlanOptions::default() };
         let p = planner::build_planned(&scene_file, &overrides, &opts, true).map_err(|e| CliError::usage(e.to_string()))?;
         match args.explain.as_deref() {
@@ -114,7 +111,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             None => {}
         }
         let b = p.built;
-        (b.scene, b.settings, b.strands, b.segments, Vec::new())
+        (b.scene, b.settings, b.info.strands, b.info.segments, b.info.region_colours)
     } else {
         let (scene, settings, info) = scene_file.build(&overrides).map_err(|e| CliError::usage(e.to_string()))?;
         (scene, settings, info.strands, info.segments, info.region_colours)

@@ -179,13 +179,14 @@ fn explain_prints_the_plan_and_renders_exactly_it() {
     let mean = |v: &[f32]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
     assert!((mean(&c) - mean(&a)).abs() <= 0.01 * mean(&c), "skipping changed the mean by {} of {}", mean(&c) - mean(&a), mean(&c));
 
-    // Strong ambient: nothing to skip, so the plan renders the plain render exactly; to stdout.
+    // Strong ambient: the only skip is TT, which is exactly 0 under this front light (the lobe
+    // has no root toward the camera), so the plan renders the plain render exactly; to stdout.
     let strong = write(&dir, "strong.json", &small_scene(0.2));
     let (p, q) = (dir.join("p.exr"), dir.join("q.exr"));
     let o = melanin(&["render", &strong, "-o", p.to_str().unwrap(), "--explain=stdout", "--quiet"]);
     assert_clean_exit(&o, 0);
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("keep ambient") && out.contains("above the bound"), "{out}");
+    assert!(out.contains("keep ambient") && out.contains("above the bound") && out.contains("skip TT (direct)"), "{out}");
     assert_clean_exit(&melanin(&["render", &strong, "-o", q.to_str().unwrap(), "--quiet"]), 0);
     assert_eq!(exr_pixels(&p), exr_pixels(&q), "a plan without skips must render the plain scene");
     std::fs::remove_dir_all(&dir).ok();
@@ -225,11 +226,48 @@ fn plan_flags_reject_bad_input() {
     let o = melanin(&["render", &scene, "-o", out.to_str().unwrap(), "--bound", "2"]);
     assert_clean_exit(&o, 2);
     assert!(stderr(&o).contains("bound"), "{}", stderr(&o));
-    let o = melanin(&["render", &scene, "-o", out.to_str().unwrap(), "--plan", "--aov"]);
-    assert_clean_exit(&o, 2);
-    assert!(stderr(&o).contains("--aov"), "{}", stderr(&o));
     let o = melanin(&["render", &scene, "-o", out.to_str().unwrap(), "--explain=stdlog"]);
     assert_clean_exit(&o, 2);
     assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--aov` with `--plan`: the planned (culled) render writes the same AOVs as the plain one:
+/// the region colours (from the scalp table or the palette), t and coverage.
+#[test]
+fn plan_writes_the_same_aovs_as_the_plain_render() {
+    let dir = tmp_dir("planaov");
+    let mut v = small_scene(0.2);
+    v["ambient"] = json!([0, 0, 0]);
+    v["regions"] = json!([
+        { "name": "left", "eumelanin": 0.2, "pheomelanin": 0.05 },
+        { "name": "right", "eumelanin": 0.4, "pheomelanin": 0.05 }
+    ]);
+    // A left | right scalp texture for the swatch's planar UVs (u along the root line).
+    let mut tex = image::RgbImage::new(64, 4);
+    for (x, _, p) in tex.enumerate_pixels_mut() {
+        *p = if x < 32 { image::Rgb([10, 200, 30]) } else { image::Rgb([200, 40, 90]) };
+    }
+    tex.save(dir.join("scalp.png")).unwrap();
+    v["scalp"] = json!({ "texture": "scalp.png", "regions": [ { "name": "left", "colour": "#0ac81e" }, { "name": "right", "colour": "#c8285a" } ] });
+    v["camera"] = json!({ "projection": "orthographic", "position": [-0.5, 0, 50], "look_at": [-0.5, 0, 0], "ortho_scale": 1.5 });
+    v["lights"] = json!([{ "direction": [0, 0, 1], "irradiance": [5, 5, 5] }]);
+    let scene = write(&dir, "zoom.json", &v);
+    let (p, q) = (dir.join("p.png"), dir.join("q.png"));
+    let o = melanin(&["render", &scene, "-o", p.to_str().unwrap(), "--plan", "--aov"]);
+    assert_clean_exit(&o, 0);
+    let kept: usize = stderr(&o).split(" strands (").next().and_then(|s| s.rsplit(' ').next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("{}", stderr(&o)));
+    assert!(kept < 200, "nothing culled: the test would not exercise the planned build");
+    assert_clean_exit(&melanin(&["render", &scene, "-o", q.to_str().unwrap(), "--aov", "--quiet"]), 0);
+    let region = |n: &str| image::open(dir.join(n)).unwrap().to_rgb8().into_raw();
+    let (a, b) = (region("p.region.png"), region("q.region.png"));
+    assert_eq!(a, b, "the planned render's region AOV differs from the plain one");
+    let colours: std::collections::HashSet<[u8; 3]> = a.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    assert!(colours.contains(&[10, 200, 30]) && colours.contains(&[200, 40, 90]), "both scalp colours appear: {colours:?}");
+    for aov in ["t", "coverage"] {
+        let (x, y) = (exr_pixels(&dir.join(format!("p.{aov}.exr"))), exr_pixels(&dir.join(format!("q.{aov}.exr"))));
+        let dev = x.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(dev <= 1e-5, "{aov} AOV differs by {dev}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -227,10 +227,10 @@ fn run_render(sf: &SceneFile, size: u32, v: &RSet, bound: f64) -> Result<RenderR
     let t = Instant::now();
     let (mut scene, mut settings, plan, strands) = if v.plan {
         let p = planner::build_planned(sf, &ov, &PlanOptions { bound, ..PlanOptions::default() }, true).map_err(|e| e.to_string())?;
-        (p.built.scene, p.built.settings, Some(p.plan), p.built.strands)
+        (p.built.scene, p.built.settings, Some(p.plan), p.built.info.strands)
     } else {
         let b = planner::build_scene(sf, &ov, v.cull, v.table).map_err(|e| e.to_string())?;
-        (b.scene, b.settings, None, b.strands)
+        (b.scene, b.settings, None, b.info.strands)
     };
     if v.grid {
         settings.fibre_count = FibreCount::Grid;

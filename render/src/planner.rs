@@ -41,14 +41,12 @@
 //!
 //! `melanin render --plan` / `--explain` and `melanin bench` render `build_planned(.., true)`:
 //! the scene the plan describes, never a separate dry computation.
-use crate::bvh::{Bvh, FiberGeometry};
 use crate::camera::{Camera, Projection};
-use crate::dual_scattering::{DualScattering, TableResolution};
-use crate::integrator::{Mode, RenderScene, RenderSettings, StrandAbsorption};
+use crate::dual_scattering::TableResolution;
+use crate::integrator::{Mode, RenderScene, RenderSettings};
 use crate::light::DirectionalLight;
-use crate::marschner::{FiberAngles, Marschner};
-use crate::scene::{Overrides, SceneError, SceneFile};
-use crate::strand_melanin::StrandMelanin;
+use crate::marschner::FiberAngles;
+use crate::scene::{Overrides, SceneError, SceneFile, SceneInfo, SceneParts};
 use crate::strands::HairModel;
 use glam::DVec3;
 
@@ -480,104 +478,66 @@ pub fn frustum_keep(model: &HairModel, cam: &Camera, lights: &[DirectionalLight]
         .collect()
 }
 
-/// The absorption of a culled model: strand i of the culled BVH is strand `map[i]` of the full
-/// model, so per-strand jitter (seeded by the full model's index) is unchanged.
-pub struct CulledAbsorption {
-    pub inner: StrandMelanin,
-    pub map: Vec<usize>,
-}
-
-impl StrandAbsorption for CulledAbsorption {
-    fn sigma_a(&self, strand: usize, t: f64) -> [f64; 3] {
-        self.inner.sigma_a(self.map[strand], t)
-    }
-    fn region(&self, strand: usize) -> usize {
-        self.inner.region_of_strand(self.map[strand])
-    }
-}
-
 /// A render scene built from a scene file with optional culling and a given dual-scattering
-/// table resolution, the way `SceneFile::build` does it (from the same `SceneFile::parts`).
+/// table resolution: `SceneFile::parts`, the culling decision, then `SceneParts::assemble` (the
+/// same assembly as `SceneFile::build`).
 pub struct BuiltScene {
     pub scene: RenderScene,
     pub settings: RenderSettings,
     pub culling: Option<Culling>,
-    /// Strands and segments in the BVH.
-    pub strands: usize,
-    pub segments: usize,
-    pub region_names: Vec<String>,
+    /// Strands and segments in the BVH, region names and AOV colours.
+    pub info: SceneInfo,
 }
 
 /// Builds the scene (see [`BuiltScene`]); `cull` decides whether [`frustum_keep`] runs first.
 pub fn build_scene(sf: &SceneFile, overrides: &Overrides, cull: Cull, table: TableResolution) -> Result<BuiltScene, SceneError> {
-    let crate::scene::SceneParts { settings, width, height, camera, lights, ambient, background, params, model, melanin } = sf.parts(overrides)?;
+    let parts = sf.parts(overrides)?;
     table.validate().map_err(SceneError)?;
+    let culling = if cull != Cull::Off { Some(decide_culling(&parts, cull)) } else { None };
+    let (scene, settings, info) = parts.assemble(culling.as_ref().map(|c| c.keep.as_slice()), table).map_err(|e| SceneError(format!("plan: {e}")))?;
+    Ok(BuiltScene { scene, settings, culling, info })
+}
+
+/// The culling decision for a scene's parts (module doc).
+fn decide_culling(parts: &SceneParts, cull: Cull) -> Culling {
+    let SceneParts { settings, width, height, camera, lights, ambient, model, melanin, .. } = parts;
     let region_names: Vec<String> = melanin.regions().iter().map(|r| r.name.clone()).collect();
     let has_ambient = ambient.iter().any(|&v| v > 0.0) && settings.mode != Mode::Path;
-    let culling = if cull != Cull::Off {
-        let margin = if has_ambient { AMBIENT_MARGIN * width.max(height) as f64 } else { 0.0 };
-        // Path tracing scatters light off every fibre, in view or not; an ambient environment
-        // is occluded by every strand of a thick volume (measured by `melanin bench`: culling a
-        // head with an ambient margin of 10% of the image changes it by 2 Delta E00): neither is
-        // safe to cull.
-        let unsafe_why = if settings.mode == Mode::Path {
-            Some("path tracing scatters light off strands outside the view")
-        } else if has_ambient && cull == Cull::Safe {
-            Some("the ambient environment: any strand may occlude it for a visible one")
-        } else {
-            None
-        };
-        let keep = if unsafe_why.is_some() { vec![true; model.strands.len()] } else { frustum_keep(&model, &camera, &lights, margin) };
-        let kept = keep.iter().filter(|&&k| k).count();
-        let mut per_region = vec![0usize; region_names.len()];
-        for (i, &k) in keep.iter().enumerate() {
-            if k {
-                per_region[melanin.region_of_strand(i)] += 1;
-            }
-        }
-        let empty_regions = region_names.iter().zip(&per_region).filter(|(_, &n)| n == 0).map(|(r, _)| r.clone()).collect();
-        let culled = keep.len() - kept;
-        let reason = if let Some(w) = unsafe_why {
-            format!("all {} strands kept: {w}", keep.len())
-        } else if culled == 0 {
-            format!("all {} strands are in view or shadow it", keep.len())
-        } else {
-            format!(
-                "{culled} of {} strands ({:.0}%) are outside the view, its shadow volume{}; culled before the BVH build",
-                keep.len(),
-                100.0 * culled as f64 / keep.len() as f64,
-                if has_ambient { format!(" and a {:.0}% margin (ambient occlusion ignored beyond it)", 100.0 * AMBIENT_MARGIN) } else { String::new() }
-            )
-        };
-        Some(Culling { keep, kept, culled, empty_regions, reason })
+    let margin = if has_ambient && cull == Cull::IgnoreAmbient { AMBIENT_MARGIN * (*width).max(*height) as f64 } else { 0.0 };
+    // Path tracing scatters light off every fibre, in view or not; an ambient environment
+    // is occluded by every strand of a thick volume (measured by `melanin bench`: culling a
+    // head with an ambient margin of 10% of the image changes it by 2 Delta E00): neither is
+    // safe to cull.
+    let unsafe_why = if settings.mode == Mode::Path {
+        Some("path tracing scatters light off strands outside the view")
+    } else if has_ambient && cull == Cull::Safe {
+        Some("the ambient environment: any strand may occlude it for a visible one")
     } else {
         None
     };
-    let mut geom = FiberGeometry::new();
-    let mut map = Vec::new();
-    for (i, s) in model.strands.iter().enumerate() {
-        if culling.as_ref().is_none_or(|c| c.keep[i]) {
-            geom.push_strand(&s.points, &s.t_at_points(), s.radius);
-            map.push(i);
+    let keep = if unsafe_why.is_some() { vec![true; model.strands.len()] } else { frustum_keep(model, camera, lights, margin) };
+    let kept = keep.iter().filter(|&&k| k).count();
+    let mut per_region = vec![0usize; region_names.len()];
+    for (i, &k) in keep.iter().enumerate() {
+        if k {
+            per_region[melanin.region_of_strand(i)] += 1;
         }
     }
-    if map.is_empty() {
-        return Err(SceneError("plan: no strand is in view".into()));
-    }
-    let strands = map.len();
-    let segments = geom.segment_count();
-    let bvh = Bvh::build(geom);
-    let shading = DualScattering::with_resolution(Marschner::new(params), table);
-    let scene = RenderScene {
-        bvh,
-        camera,
-        lights,
-        ambient,
-        background,
-        shading,
-        absorption: Box::new(CulledAbsorption { inner: melanin, map }),
+    let empty_regions = region_names.iter().zip(&per_region).filter(|(_, &n)| n == 0).map(|(r, _)| r.clone()).collect();
+    let culled = keep.len() - kept;
+    let reason = if let Some(w) = unsafe_why {
+        format!("all {} strands kept: {w}", keep.len())
+    } else if culled == 0 {
+        format!("all {} strands are in view or shadow it", keep.len())
+    } else {
+        format!(
+            "{culled} of {} strands ({:.0}%) are outside the view, its shadow volume{}; culled before the BVH build",
+            keep.len(),
+            100.0 * culled as f64 / keep.len() as f64,
+            if has_ambient { format!(" and a {:.0}% margin (ambient occlusion ignored beyond it)", 100.0 * AMBIENT_MARGIN) } else { String::new() }
+        )
     };
-    Ok(BuiltScene { scene, settings, culling, strands, segments, region_names })
+    Culling { keep, kept, culled, empty_regions, reason }
 }
 
 /// Builds the scene through the planner: culling (when `opts.cull`), the term plan, and (when
@@ -846,6 +806,9 @@ pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<Lig
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bvh::{Bvh, FiberGeometry};
+    use crate::dual_scattering::DualScattering;
+    use crate::marschner::Marschner;
     use crate::strands::Strand;
 
     fn ortho(w: u32, h: u32, height: f64) -> Camera {

@@ -10,6 +10,7 @@ use crate::camera::{Camera, CameraSpec};
 use crate::fiber::{FiberParams, FiberSpec};
 use crate::generate::{self, HeadSpec, SwatchSpec};
 use crate::hair_file;
+use crate::dual_scattering::TableResolution;
 use crate::integrator::{DualScattering, FibreCount, Mode, RenderScene, RenderSettings, StrandAbsorption};
 use crate::light::{check_rgb, DirectionalLight, LightSpec};
 use crate::marschner::Marschner;
@@ -351,36 +352,75 @@ impl SceneFile {
         }
         let melanin = StrandMelanin::for_model(&model, sp.regions.clone(), scalp.as_ref(), sp.jitter_seed as u64)
             .map_err(|e| SceneError(format!("regions: {e}")))?;
-        Ok(SceneParts { settings, width, height, camera, lights, ambient, background, params, model, melanin })
+        let region_colours = region_colours(&melanin, sp.scalp.as_ref());
+        Ok(SceneParts { settings, width, height, camera, lights, ambient, background, params, model, melanin, region_colours })
     }
 
-    /// Builds the renderable scene (geometry in a BVH, melanin per strand, shading model).
+    /// Builds the renderable scene (geometry in a BVH, melanin per strand, shading model with
+    /// the default dual-scattering table): [`SceneFile::parts`] then [`SceneParts::assemble`]
+    /// with every strand.
     pub fn build(&self, overrides: &Overrides) -> Result<(RenderScene, RenderSettings, SceneInfo), SceneError> {
-        let SceneParts { settings, camera, lights, ambient, background, params, model, melanin, .. } = self.parts(overrides)?;
-        let sp = &self.spec;
-        let region_colours = region_colours(&melanin, sp.scalp.as_ref());
+        self.parts(overrides)?.assemble(None, TableResolution::default())
+    }
+}
+
+impl SceneParts {
+    /// The second half of every scene build ([`SceneFile::build`] and the planner's culled
+    /// build): the strands whose `keep` flag is set (every strand for None) into the BVH, the
+    /// fibre model with a dual-scattering table of resolution `table`, and the melanin per kept
+    /// strand (a culled strand set keeps each strand's melanin and jitter, which are seeded by
+    /// its index in the full model). Errors when no strand is kept or `table` is invalid.
+    pub fn assemble(self, keep: Option<&[bool]>, table: TableResolution) -> Result<(RenderScene, RenderSettings, SceneInfo), SceneError> {
+        table.validate().map_err(SceneError)?;
+        let SceneParts { settings, camera, lights, ambient, background, params, model, melanin, region_colours, .. } = self;
+        if keep.is_some_and(|k| k.len() != model.strands.len()) {
+            return err(format!("internal: a keep list of {} flags for {} strands", keep.map_or(0, |k| k.len()), model.strands.len()));
+        }
         let mut geom = FiberGeometry::new();
-        for s in &model.strands {
-            geom.push_strand(&s.points, &s.t_at_points(), s.radius);
+        let mut map = Vec::with_capacity(model.strands.len());
+        for (i, s) in model.strands.iter().enumerate() {
+            if keep.is_none_or(|k| k[i]) {
+                geom.push_strand(&s.points, &s.t_at_points(), s.radius);
+                map.push(i);
+            }
+        }
+        if map.is_empty() {
+            return err("no strand is in view (every strand was culled)");
         }
         let info = SceneInfo {
-            strands: model.strands.len(),
+            strands: map.len(),
             segments: geom.segment_count(),
             region_names: melanin.regions().iter().map(|r| r.name.clone()).collect(),
             region_colours,
         };
-        let bvh = Bvh::build(geom);
-        let shading = DualScattering::new(Marschner::new(params));
+        let absorption: Box<dyn StrandAbsorption> =
+            if map.len() == model.strands.len() { Box::new(melanin) } else { Box::new(CulledAbsorption { inner: melanin, map }) };
         let scene = RenderScene {
-            bvh,
+            bvh: Bvh::build(geom),
             camera,
             lights,
             ambient,
             background,
-            shading,
-            absorption: Box::new(melanin),
+            shading: DualScattering::with_resolution(Marschner::new(params), table),
+            absorption,
         };
         Ok((scene, settings, info))
+    }
+}
+
+/// The absorption of a culled model: strand i of the culled BVH is strand `map[i]` of the full
+/// model, so per-strand jitter (seeded by the full model's index) is unchanged.
+pub struct CulledAbsorption {
+    pub inner: StrandMelanin,
+    pub map: Vec<usize>,
+}
+
+impl StrandAbsorption for CulledAbsorption {
+    fn sigma_a(&self, strand: usize, t: f64) -> [f64; 3] {
+        self.inner.sigma_a(self.map[strand], t)
+    }
+    fn region(&self, strand: usize) -> usize {
+        self.inner.region_of_strand(self.map[strand])
     }
 }
 
@@ -397,6 +437,8 @@ pub struct SceneParts {
     pub params: FiberParams,
     pub model: HairModel,
     pub melanin: StrandMelanin,
+    /// Colour of each region in the region AOV (as [`SceneInfo::region_colours`]).
+    pub region_colours: Vec<[u8; 3]>,
 }
 
 /// Facts about a built scene, for messages and AOVs.
