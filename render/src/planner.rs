@@ -4,13 +4,23 @@
 //! Two kinds of decisions:
 //!
 //! * **Geometry** ([`frustum_keep`]): strands that can neither appear in the image nor cast a
-//!   shadow on a visible point are culled before the BVH is built, in `dual` and `single` mode
-//!   without an ambient environment (with one, any strand of a thick volume may occlude the
-//!   environment of a visible strand, and path tracing scatters light off every strand: the
-//!   planner keeps everything; see [`Cull`]). A strand point p can shadow a visible point x toward a
-//!   light l only if x = p - s l for some s >= 0, so each point is swept away from every light
-//!   (the projection of that 3-D segment is a 2-D segment, tested against the image rectangle).
-//!   Scalp regions left without strands are reported ("no pixels").
+//!   shadow on a visible point are culled before the BVH is built, in `dual` and `single` mode.
+//!   A strand segment can shadow a visible point x toward a light l only if x = q - s l for a
+//!   point q of the segment and some s >= 0, so each segment is swept away from every light:
+//!   the planar region it sweeps, clipped to the hair's bounding box (shadows fall only on
+//!   hair), projected and tested against the image rectangle (whole segments, not only their
+//!   points: a long segment can cross the image between two points outside it). Exact: a culled
+//!   strand changes no pixel. Where it would not be exact the planner keeps every strand
+//!   ([`Cull::Safe`]): path tracing (light scatters off every strand); fibre counts from density
+//!   grids (the ambient's default, `ambient_count` "grid", and the lights' with `fibre_count`
+//!   "grid"): the grids are laid out over the bounds of all the hair built, so culling moves
+//!   their voxels and changes every lookup (and an environment counted through them is occluded
+//!   by any strand of a thick volume). With exact ambient counts (`ambient_count` "rays") the
+//!   ambient directions are the integrator's fixed Fibonacci set and are swept like lights: exact
+//!   again, but in a compact volume nearly every strand lies on some direction's sweep, so it
+//!   culls little (tested on a wide swatch). [`Cull::IgnoreAmbient`] is the measured, unsafe
+//!   alternative (a margin, occlusion beyond it lost). Scalp regions left without strands are
+//!   reported ("no pixels").
 //! * **Terms** ([`plan_terms`]): a probe of camera rays (one per cell of a coarse grid over the
 //!   image) meets the hair; at each hit the dual-scattering model is split into its parts per
 //!   light (direct R, TT, TRT; global multiple scattering; local backscatter) and the ambient
@@ -43,7 +53,8 @@
 //! the scene the plan describes, never a separate dry computation.
 use crate::camera::{Camera, Projection};
 use crate::dual_scattering::TableResolution;
-use crate::integrator::{Mode, RenderScene, RenderSettings};
+use crate::integrator::{FibreCount, Mode, RenderScene, RenderSettings};
+use crate::sampling::fibonacci_sphere;
 use crate::light::DirectionalLight;
 use crate::marschner::FiberAngles;
 use crate::scene::{Overrides, SceneError, SceneFile, SceneInfo, SceneParts};
@@ -94,7 +105,8 @@ impl PlanOptions {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Cull {
     Off,
-    /// Only where it is safe: `dual` or `single` mode without an ambient environment.
+    /// Only where it is exact: `dual` or `single` mode, exact fibre counts toward the lights,
+    /// and either no ambient environment or exact ambient counts (`ambient_count` "rays").
     Safe,
     /// Also with an ambient environment, keeping a margin of [`AMBIENT_MARGIN`] of the image
     /// around the view (ambient occlusion by strands beyond it is lost; `melanin bench` shows
@@ -360,7 +372,6 @@ pub const BACKSCATTER_COST: f64 = 0.0;
 /// Estimated saving of skipping `term`, as a fraction of the render's wall time (cost model
 /// above); `lit_fraction` is the share of (camera hit, light) pairs whose light crosses no fibre.
 pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettings, lit_fraction: f64) -> f64 {
-    use crate::integrator::FibreCount;
     let lights = scene.lights.len() as f64;
     let has_ambient = scene.ambient.iter().any(|&v| v > 0.0);
     let per_dir = if settings.ambient_count == FibreCount::Rays { 1.0 } else { AMBIENT_DIR_COST };
@@ -428,28 +439,80 @@ fn project_segment(cam: &Camera, p: DVec3, q: DVec3) -> Option<((f64, f64), (f64
     }
 }
 
-/// Distance from p (inside the box) along the unit direction d to the box's boundary.
-fn exit_distance(p: DVec3, d: DVec3, lo: DVec3, hi: DVec3) -> f64 {
-    let mut s = f64::INFINITY;
-    for a in 0..3 {
-        if d[a] > 0.0 {
-            s = s.min((hi[a] - p[a]) / d[a]);
-        } else if d[a] < 0.0 {
-            s = s.min((lo[a] - p[a]) / d[a]);
+/// Keeps the part of the convex planar polygon `poly` where n . x >= c (Sutherland-Hodgman).
+fn clip_half_space(poly: &[DVec3], n: DVec3, c: f64) -> Vec<DVec3> {
+    let mut out = Vec::with_capacity(poly.len() + 2);
+    for (k, &p) in poly.iter().enumerate() {
+        let q = poly[(k + 1) % poly.len()];
+        let (dp, dq) = (n.dot(p) - c, n.dot(q) - c);
+        if dp >= 0.0 {
+            out.push(p);
+        }
+        if (dp >= 0.0) != (dq >= 0.0) {
+            out.push(p + (q - p) * (dp / (dp - dq)));
         }
     }
-    s.max(0.0)
+    out
 }
 
-/// Strands to keep (module doc): a point in the image (plus `margin_px`), or whose sweep away
-/// from a light crosses the image while it stays inside the model's bounding box (a shadow can
-/// only fall on hair, and all hair is in the box). `margin_px` should be 0 without
-/// an ambient environment; the radius of a fibre in pixels is added in any case.
+/// Whether the convex 3-D polygon `poly` (planar), seen by the camera, meets the image expanded
+/// by `m` pixels. A perspective camera sees only the part in front of it (clipped first).
+fn polygon_meets_image(cam: &Camera, poly: &[DVec3], m: f64) -> bool {
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let poly = match cam.projection {
+        Projection::Orthographic { .. } => poly.to_vec(),
+        Projection::Perspective { .. } => {
+            // depth(x) = -(x - position) . back > eps
+            let scale = poly.iter().map(|&x| (x - cam.position).length()).fold(1.0, f64::max);
+            clip_half_space(poly, -cam.back, 1e-9 * scale - cam.position.dot(cam.back))
+        }
+    };
+    if poly.is_empty() {
+        return false;
+    }
+    let mut q = Vec::with_capacity(poly.len());
+    for &x in &poly {
+        match cam.project(x) {
+            Some(p) => q.push(p),
+            None => return true, // cannot decide: keep
+        }
+    }
+    if q.iter().any(|&p| in_rect(p, w, h, m)) {
+        return true;
+    }
+    if q.len() == 1 {
+        return false;
+    }
+    for k in 0..q.len() {
+        if segment_meets_rect(q[k], q[(k + 1) % q.len()], w, h, m) {
+            return true;
+        }
+    }
+    // No vertex inside and no edge crossing: they meet only if the image lies inside the
+    // polygon (test its centre against every edge, either orientation).
+    let c = (0.5 * w, 0.5 * h);
+    let side = |k: usize| {
+        let (a, b) = (q[k], q[(k + 1) % q.len()]);
+        (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0)
+    };
+    let sides: Vec<f64> = (0..q.len()).map(side).collect();
+    sides.iter().all(|&v| v > 0.0) || sides.iter().all(|&v| v < 0.0)
+}
+
+/// Strands to keep (module doc): a segment in the image (plus `margin_px`), or a segment whose
+/// sweep away from a light (the planar region {q + s w : q on the segment, s >= 0} clipped to
+/// the model's bounding box, since a shadow can only fall on hair and all hair is in the box)
+/// meets the image. Whole segments, not only their end points, are tested: a long segment can
+/// cross the image, or sweep across it, between two points that are outside. `margin_px`
+/// should be 0 without an ambient environment; the radius of a fibre in pixels is added in any
+/// case. `lights` are directions toward which visible points query the geometry (the lights,
+/// and the ambient directions when their fibres are counted exactly).
 pub fn frustum_keep(model: &HairModel, cam: &Camera, lights: &[DirectionalLight], margin_px: f64) -> Vec<bool> {
     use rayon::prelude::*;
     let (lo, hi) = model.bounds();
     let rmax = model.strands.iter().map(|s| s.radius).fold(0.0, f64::max);
     let (lo, hi) = (lo - DVec3::splat(rmax), hi + DVec3::splat(rmax));
+    let diag = 2.0 * (hi - lo).length() + 1.0;
     let (w, h) = (cam.width as f64, cam.height as f64);
     // World size of a pixel at the model: for a fibre's own width.
     let px_world = match cam.projection {
@@ -459,19 +522,37 @@ pub fn frustum_keep(model: &HairModel, cam: &Camera, lights: &[DirectionalLight]
             2.0 * (c - cam.position).length() * (0.5 * fov_y).tan() / h
         }
     };
+    let box_planes = [
+        (DVec3::X, lo.x),
+        (DVec3::Y, lo.y),
+        (DVec3::Z, lo.z),
+        (-DVec3::X, -hi.x),
+        (-DVec3::Y, -hi.y),
+        (-DVec3::Z, -hi.z),
+    ];
     model
         .strands
         .par_iter()
         .map(|s| {
             let m = margin_px + 1.0 + s.radius / px_world.max(1e-12);
-            s.points.iter().any(|&p| {
-                if cam.project(p).is_some_and(|q| in_rect(q, w, h, m)) {
+            if s.points.iter().any(|&p| cam.project(p).is_some_and(|q| in_rect(q, w, h, m))) {
+                return true;
+            }
+            let segs: Vec<(DVec3, DVec3)> = if s.points.len() == 1 { vec![(s.points[0], s.points[0])] } else { s.points.windows(2).map(|p| (p[0], p[1])).collect() };
+            segs.iter().any(|&(a, b)| {
+                if project_segment(cam, a, b).is_some_and(|(pa, pb)| segment_meets_rect(pa, pb, w, h, m)) {
                     return true;
                 }
                 lights.iter().any(|l| {
                     let d = -l.direction;
-                    let s = exit_distance(p, d, lo, hi);
-                    s > 0.0 && project_segment(cam, p, p + d * s).is_some_and(|(a, b)| segment_meets_rect(a, b, w, h, m))
+                    let mut poly = vec![a, b, b + d * diag, a + d * diag];
+                    for &(n, c) in &box_planes {
+                        poly = clip_half_space(&poly, n, c);
+                        if poly.is_empty() {
+                            return false;
+                        }
+                    }
+                    polygon_meets_image(cam, &poly, m)
                 })
             })
         })
@@ -503,19 +584,31 @@ fn decide_culling(parts: &SceneParts, cull: Cull) -> Culling {
     let SceneParts { settings, width, height, camera, lights, ambient, model, melanin, .. } = parts;
     let region_names: Vec<String> = melanin.regions().iter().map(|r| r.name.clone()).collect();
     let has_ambient = ambient.iter().any(|&v| v > 0.0) && settings.mode != Mode::Path;
-    let margin = if has_ambient && cull == Cull::IgnoreAmbient { AMBIENT_MARGIN * (*width).max(*height) as f64 } else { 0.0 };
-    // Path tracing scatters light off every fibre, in view or not; an ambient environment
-    // is occluded by every strand of a thick volume (measured by `melanin bench`: culling a
-    // head with an ambient margin of 10% of the image changes it by 2 Delta E00): neither is
-    // safe to cull.
+    let ambient_exact = has_ambient && settings.ambient_count == FibreCount::Rays;
+    let margin = if has_ambient && !ambient_exact && cull == Cull::IgnoreAmbient { AMBIENT_MARGIN * (*width).max(*height) as f64 } else { 0.0 };
+    // Path tracing scatters light off every fibre, in view or not. Density grids (the
+    // ambient's by default, the lights' with fibre_count "grid") are laid out over the bounds
+    // of all the hair built: culling would move their voxels and change every lookup. And an
+    // ambient environment whose fibres are counted from the grids may be occluded by any strand
+    // of a thick volume (measured by `melanin bench`: culling a head with a margin of 10% of
+    // the image changes it by 2 Delta E00). With exact counts (ambient_count "rays") the
+    // ambient directions are a fixed set (the integrator's Fibonacci sphere) and are swept like
+    // the lights: exact.
+    let grid_lights = settings.mode == Mode::Dual && settings.fibre_count == FibreCount::Grid && !lights.is_empty();
     let unsafe_why = if settings.mode == Mode::Path {
         Some("path tracing scatters light off strands outside the view")
-    } else if has_ambient && cull == Cull::Safe {
-        Some("the ambient environment: any strand may occlude it for a visible one")
+    } else if grid_lights {
+        Some("the lights' fibre counts come from density grids laid out over all the hair (render.fibre_count \"grid\"): culling would change them")
+    } else if has_ambient && !ambient_exact && cull == Cull::Safe {
+        Some("the ambient environment's fibre counts come from density grids over all the hair, and any strand may occlude it for a visible one (render.ambient_count \"rays\" culls exactly)")
     } else {
         None
     };
-    let keep = if unsafe_why.is_some() { vec![true; model.strands.len()] } else { frustum_keep(model, camera, lights, margin) };
+    let mut sweep = lights.clone();
+    if ambient_exact {
+        sweep.extend(fibonacci_sphere(settings.ambient_directions).into_iter().map(|direction| DirectionalLight { direction, irradiance: [0.0; 3] }));
+    }
+    let keep = if unsafe_why.is_some() { vec![true; model.strands.len()] } else { frustum_keep(model, camera, &sweep, margin) };
     let kept = keep.iter().filter(|&&k| k).count();
     let mut per_region = vec![0usize; region_names.len()];
     for (i, &k) in keep.iter().enumerate() {
@@ -534,7 +627,13 @@ fn decide_culling(parts: &SceneParts, cull: Cull) -> Culling {
             "{culled} of {} strands ({:.0}%) are outside the view, its shadow volume{}; culled before the BVH build",
             keep.len(),
             100.0 * culled as f64 / keep.len() as f64,
-            if has_ambient { format!(" and a {:.0}% margin (ambient occlusion ignored beyond it)", 100.0 * AMBIENT_MARGIN) } else { String::new() }
+            if ambient_exact {
+                format!(" and the sweeps along the {} ambient directions", settings.ambient_directions)
+            } else if has_ambient {
+                format!(" and a {:.0}% margin (ambient occlusion ignored beyond it)", 100.0 * AMBIENT_MARGIN)
+            } else {
+                String::new()
+            }
         )
     };
     Culling { keep, kept, culled, empty_regions, reason }
@@ -746,7 +845,6 @@ pub struct LightSplit {
 
 /// See [`LightSplit`].
 pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<LightSplit, String> {
-    use crate::integrator::FibreCount;
     use crate::sampling::{pixel_sample, Rng};
     use rayon::prelude::*;
     if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
@@ -1056,5 +1154,55 @@ mod tests {
             let plan = plan_terms(&scene, &settings, &PlanOptions::default());
             assert!(!plan.skips(Term::DirectTT) && !plan.skips(Term::DirectTRT), "{mode:?}: {}", plan.explain());
         }
+    }
+
+    #[test]
+    fn culling_tests_whole_segments_not_only_points() {
+        // View x, y in [-1, 1]. A strand of one long segment from (-5, 0.5) to (5, 0.5): both
+        // points are outside the image, the segment crosses it.
+        let cam = ortho(64, 64, 2.0);
+        let long = Strand::new(vec![DVec3::new(-5.0, 0.5, 0.0), DVec3::new(5.0, 0.5, 0.0)], 0.01);
+        // A segment above the view, from (-5, 3) to (5, 3), under a light from straight above
+        // (+y): only its middle's shadow falls into the view; each end point's sweep (straight
+        // down at x = -+5) misses it.
+        let above = Strand::new(vec![DVec3::new(-5.0, 3.0, 0.0), DVec3::new(5.0, 3.0, 0.0)], 0.01);
+        let floor = strand_at(0.0, -2.5); // spreads the model's box below the view
+        let model = HairModel { strands: vec![long, above, floor] };
+        assert_eq!(frustum_keep(&model, &cam, &[], 0.0), vec![true, false, false]);
+        let top = DirectionalLight { direction: DVec3::Y, irradiance: [1.0; 3] };
+        assert_eq!(frustum_keep(&model, &cam, &[top], 0.0), vec![true, true, false]);
+    }
+
+    #[test]
+    fn culling_with_exact_ambient_counts_is_exact() {
+        use crate::integrator::render;
+        // A zoom on the left edge of a swatch with an ambient environment whose fibres are
+        // counted exactly (ambient_count rays): the ambient directions are swept like lights.
+        let text = |count: &str| {
+            format!(
+                r#"{{
+                "hair": {{ "swatch": {{ "strands": 200, "points_per_strand": 9, "root_x": [-1, 40], "root_y": 2, "span": 4 }} }},
+                "regions": [ {{ "name": "all", "eumelanin": 0.2, "pheomelanin": 0.05 }} ],
+                "camera": {{ "projection": "orthographic", "position": [-0.8, 0, 50], "look_at": [-0.8, 0, 0], "ortho_scale": 1.0 }},
+                "lights": [ {{ "direction": [0, 0, 1], "irradiance": [5, 5, 5] }} ],
+                "ambient": [0.3, 0.3, 0.3],
+                "render": {{ "width": 24, "height": 24, "spp": 2, "ambient_count": "{count}" }}
+            }}"#
+            )
+        };
+        let sf = SceneFile::parse(&text("rays"), std::path::Path::new("zoom.json")).unwrap();
+        let ov = Overrides::default();
+        let culled = build_scene(&sf, &ov, Cull::Safe, TableResolution::default()).unwrap();
+        let c = culled.culling.as_ref().unwrap();
+        assert!(c.culled > 0, "{}", c.reason);
+        let full = build_scene(&sf, &ov, Cull::Off, TableResolution::default()).unwrap();
+        let (a, b) = (render(&culled.scene, &culled.settings, &|_, _| {}).unwrap(), render(&full.scene, &full.settings, &|_, _| {}).unwrap());
+        let peak = b.image.pixels.iter().flatten().copied().fold(0.0, f64::max);
+        let dev = a.image.pixels.iter().flatten().zip(b.image.pixels.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(peak > 0.0 && dev <= 1e-9 * peak, "culled render differs by {dev} (peak {peak}), {} of 200 strands culled", c.culled);
+        // With the grid counts (the default) the planner keeps every strand.
+        let sf = SceneFile::parse(&text("grid"), std::path::Path::new("zoom.json")).unwrap();
+        let g = build_scene(&sf, &ov, Cull::Safe, TableResolution::default()).unwrap();
+        assert_eq!(g.culling.unwrap().culled, 0);
     }
 }
