@@ -109,6 +109,14 @@ pub struct SkipRow {
     pub seconds_with: Option<f64>,
     pub saved_seconds: Option<f64>,
     pub saved_percent: Option<f64>,
+    /// The same in process CPU seconds (user + system of every thread, from /proc/self/stat):
+    /// median CPU of the run without the skip, and the median paired CPU saving in percent of
+    /// it. Less scattered than wall time when other work shares the cores. None where not
+    /// measured (not Linux, fits, older reports).
+    #[serde(default)]
+    pub cpu_without: Option<f64>,
+    #[serde(default)]
+    pub cpu_saved_percent: Option<f64>,
     /// Delta E00 (render) or largest |rho| (fit) between the runs with and without the skip.
     #[serde(deserialize_with = "f64_or_nan")]
     pub error_added: f64,
@@ -216,6 +224,8 @@ impl RSet {
 
 struct RenderRun {
     seconds: f64,
+    /// Process CPU seconds of the run (NaN where /proc/self/stat is not readable).
+    cpu: f64,
     out: RenderOutput,
     plan: Option<RenderPlan>,
     detail: String,
@@ -224,6 +234,7 @@ struct RenderRun {
 /// One timed run of a render setting: scene build (strands, culling, BVH, table) and image.
 fn run_render(sf: &SceneFile, size: u32, v: &RSet, bound: f64) -> Result<RenderRun, String> {
     let ov = Overrides { mode: None, spp: Some(v.spp), width: Some(size / v.scale), height: Some(size / v.scale) };
+    let c0 = process_cpu_seconds();
     let t = Instant::now();
     let (mut scene, mut settings, plan, strands) = if v.plan {
         let p = planner::build_planned(sf, &ov, &PlanOptions { bound, ..PlanOptions::default() }, true).map_err(|e| e.to_string())?;
@@ -243,25 +254,43 @@ fn run_render(sf: &SceneFile, size: u32, v: &RSet, bound: f64) -> Result<RenderR
     }
     let out = integrator::render(&scene, &settings, &|_, _| {})?;
     let seconds = t.elapsed().as_secs_f64();
+    let cpu = match (c0, process_cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     let detail = format!("{strands} strands, setup {:.2} s, image loop {:.2} s", out.stats.setup_seconds, out.stats.render_seconds);
-    Ok(RenderRun { seconds, out, plan, detail })
+    Ok(RenderRun { seconds, cpu, out, plan, detail })
+}
+
+/// User + system CPU seconds of this process so far (all threads), from /proc/self/stat
+/// (clock ticks of 1/100 s, the kernel's USER_HZ on every Linux platform); None elsewhere.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces): state is
+    // field 3, utime 14, stime 15.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + s) / 100.0)
 }
 
 /// Runs every setting `repeats` times, round-robin (one run of each setting per round), so
 /// that changes in the machine's load fall on all settings alike. Returns each setting's runs
 /// and its last output.
-fn run_rounds(sf: &SceneFile, size: u32, sets: &[RSet], repeats: usize, bound: f64, progress: &mut dyn FnMut(&str), label: &str) -> Result<Vec<(Vec<f64>, RenderRun)>, String> {
+fn run_rounds(sf: &SceneFile, size: u32, sets: &[RSet], repeats: usize, bound: f64, progress: &mut dyn FnMut(&str), label: &str) -> Result<Vec<(Vec<f64>, Vec<f64>, RenderRun)>, String> {
     let mut runs: Vec<Vec<f64>> = vec![Vec::new(); sets.len()];
+    let mut cpus: Vec<Vec<f64>> = vec![Vec::new(); sets.len()];
     let mut last: Vec<Option<RenderRun>> = (0..sets.len()).map(|_| None).collect();
     for r in 0..repeats.max(1) {
         progress(&format!("render {label}: round {} of {} ({} settings)", r + 1, repeats.max(1), sets.len()));
         for (i, v) in sets.iter().enumerate() {
             let run = run_render(sf, size, v, bound)?;
             runs[i].push(run.seconds);
+            cpus[i].push(run.cpu);
             last[i] = Some(run);
         }
     }
-    Ok(runs.into_iter().zip(last).map(|(t, l)| (t, l.expect("one run per round"))).collect())
+    Ok(runs.into_iter().zip(cpus).zip(last).map(|((t, c), l)| (t, c, l.expect("one run per round"))).collect())
 }
 
 /// Median over rounds of the paired differences a[r] - b[r].
@@ -298,6 +327,22 @@ fn mean_change(a: &[[f64; 3]], b: &[[f64; 3]], coverage: &[f64]) -> f64 {
         return f64::NAN;
     }
     (0..3).filter(|&c| ma[c] > 0.0).map(|c| (mb[c] - ma[c]).abs() / ma[c]).fold(0.0, f64::max)
+}
+
+/// The planner's cost constant that a measured saving `s` (fraction of the render's wall
+/// time) implies, in words, next to the constant the planner uses (planner.rs "Cost model";
+/// docs/regress.md "Re-measuring"): one light assumed, ambient directions from the grids.
+fn implied_cost(t: Term, s: f64, scene: &melanin_render::integrator::RenderScene, settings: &melanin_render::integrator::RenderSettings, lit: f64) -> String {
+    let k = settings.ambient_directions as f64;
+    let amb = if scene.ambient.iter().any(|&v| v > 0.0) { k * planner::AMBIENT_DIR_COST } else { 0.0 };
+    match t {
+        Term::Ambient if amb > 0.0 && s < 1.0 => format!("implied AMBIENT_DIR_COST {:.3} (planner {:.3}) = s / (k (1 - s)), k = {k}", s / (k * (1.0 - s)), planner::AMBIENT_DIR_COST),
+        Term::DirectTT | Term::DirectTRT if lit > 0.0 => {
+            let (name, c) = if t == Term::DirectTT { ("TT_COST", planner::TT_COST) } else { ("TRT_COST", planner::TRT_COST) };
+            format!("implied {name} {:.3} (planner {c:.3}) = s (1 + k a) / f, lit fraction f = {lit:.2}", s * (1.0 + amb) / lit)
+        }
+        _ => "cost 0 in the planner's model".to_string(),
+    }
 }
 
 /// Exposure of the comparison: the hair's 99th percentile at 0.8 (the regression photos').
@@ -654,8 +699,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         sets.push(RSet { plan: true, ..RSet::new("plan", format!("planner's plan (bound {:.0}%), {def_spp} spp", 100.0 * opts.bound), def_spp) });
 
         let results = run_rounds(&sc.sf, sc.size, &sets, reps, opts.bound, progress, sc.name)?;
-        let (ref_runs, rref) = &results[0];
-        let (def_runs, rdef) = &results[1];
+        let (ref_runs, _, rref) = &results[0];
+        let (def_runs, def_cpu, rdef) = &results[1];
         let gain = display_gain(&rref.out);
         let cov = rref.out.coverage.clone();
         let full_res = |o: &RenderOutput, scale: u32| -> Vec<[f64; 3]> {
@@ -679,7 +724,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             })
         };
         let t_def = median(def_runs);
-        for (v, (runs, r)) in sets.iter().zip(&results) {
+        let c_def = median(def_cpu);
+        for (v, (runs, cpus, r)) in sets.iter().zip(&results) {
             let secs = median(runs);
             rows.push(Row {
                 side: "render",
@@ -698,6 +744,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             let added = regress::image_delta_e(&rdef.out.image.pixels, &full_res(&r.out, v.scale), &cov, gain);
             let change = mean_change(&rdef.out.image.pixels, &full_res(&r.out, v.scale), &cov);
             let saved = paired_saving(def_runs, runs);
+            let cpu_saved = paired_saving(def_cpu, cpus);
+            let cpu_ok = c_def.is_finite() && c_def > 0.0 && cpu_saved.is_finite();
             let skip = |skip: String, planner: String, estimate: Option<f64>, estimated_saving: Option<f64>, bound: Option<f64>, note: String| SkipRow {
                 side: "render",
                 skip,
@@ -711,6 +759,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                 seconds_with: Some(secs),
                 saved_seconds: Some(saved),
                 saved_percent: Some(100.0 * saved / t_def),
+                cpu_without: cpu_ok.then_some(c_def),
+                cpu_saved_percent: cpu_ok.then(|| 100.0 * cpu_saved / c_def),
                 error_added: added,
                 unit: "dE00",
                 truth_without: None,
@@ -730,6 +780,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                         Term::DirectTRT => "applied as direct_lobes[TRT] = false: the lobe (and the residual p >= 3) is not computed in the direct single scattering".to_string(),
                         Term::Ambient => "ambient = 0: no ambient density grids, no ambient shading".to_string(),
                     };
+                    let s_cpu = if cpu_ok { cpu_saved / c_def } else { saved / t_def };
+                    let note = format!("{note}; {}", implied_cost(t, s_cpu, &planned.built.scene, &planned.built.settings, planned.plan.lit_fraction));
                     skips.push(skip(t.name().into(), dec, est, es, bound, note));
                 }
                 "cull" if v.cull == Cull::IgnoreAmbient => {
@@ -750,6 +802,10 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
                         for reg in &c.empty_regions {
                             note += &format!("; region \"{reg}\" has no strand in view (skipped)");
                         }
+                    }
+                    if let Some(c) = c.filter(|c| c.culled > 0) {
+                        let s_cpu = if cpu_ok { cpu_saved / c_def } else { saved / t_def };
+                        note += &format!("; implied CULL_COST_SHARE {:.2} (planner {:.2}) = saved CPU / culled fraction", s_cpu / c.fraction(), planner::CULL_COST_SHARE);
                     }
                     skips.push(skip(
                         "strands outside the view (frustum culling)".into(),
@@ -903,6 +959,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
             seconds_with: b.state.is_ok().then_some(tb),
             saved_seconds: both.then_some(saved),
             saved_percent: both.then_some(100.0 * saved / ta),
+            cpu_without: None,
+            cpu_saved_percent: None,
             error_added: err,
             unit: "rho",
             truth_without: a.state.as_ref().ok().map(|x| truth_diff(x, truth)),
@@ -1026,6 +1084,8 @@ fn bench_inner(opts: &BenchOptions, root: &Path, progress: &mut dyn FnMut(&str))
         seconds_with: None,
         saved_seconds: None,
         saved_percent: None,
+        cpu_without: None,
+        cpu_saved_percent: None,
         error_added: f64::NAN,
         unit: "rho",
         truth_without: None,
@@ -1089,7 +1149,7 @@ fn pareto_cells(rep: &BenchReport) -> Vec<(String, Vec<String>, Vec<Vec<String>>
 /// The per-skip table: header and rows.
 fn skip_cells(rep: &BenchReport) -> (Vec<String>, Vec<Vec<String>>) {
     let head = [
-        "side", "skip", "scene", "planner", "share", "est. saving", "saved s", "saved", "error added", "mean change", "bound", "in std", "fit vs truth without -> with",
+        "side", "skip", "scene", "planner", "share", "est. saving", "saved s", "saved", "saved CPU", "error added", "mean change", "bound", "in std", "fit vs truth without -> with",
     ];
     let pct = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |e| if e.is_nan() { "-".into() } else { format!("{:.*}%", d, 100.0 * e) });
     let rows = rep
@@ -1105,6 +1165,7 @@ fn skip_cells(rep: &BenchReport) -> (Vec<String>, Vec<Vec<String>>) {
                 pct(k.estimated_saving, 0),
                 k.saved_seconds.map_or("n/a".into(), |v| format!("{v:.3}")),
                 k.saved_percent.map_or("n/a".into(), |v| format!("{v:.0}%")),
+                k.cpu_saved_percent.map_or("-".into(), |v| format!("{v:.0}%")),
                 if k.error_added.is_nan() { "-".into() } else if k.unit == "rho" { format!("{:.4} rho", k.error_added) } else { format!("{:.3} dE", k.error_added) },
                 pct(k.radiance_change, 2),
                 pct(k.bound, 1),
@@ -1147,7 +1208,7 @@ fn aligned(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String {
     s
 }
 
-const SKIP_LEGEND: &str = "share: the planner's estimate of the term's share of the hair's mean radiance (culling: of the strands); est. saving: its estimate of the time saved; saved: measured (median of the paired differences of the rounds); error added: against the same run without the skip; mean change: measured change of the hair's mean radiance (largest channel), which the bound limits";
+const SKIP_LEGEND: &str = "share: the planner's estimate of the term's share of the hair's mean radiance (culling: of the strands); est. saving: its estimate of the time saved; saved: measured wall time (median of the paired differences of the rounds); saved CPU: the same in process CPU time (user + system), less scattered by other work on the machine; error added: against the same run without the skip; mean change: measured change of the hair's mean radiance (largest channel), which the bound limits";
 
 /// The Pareto table (stdout): every setting sorted by time per side and scene, Pareto rows
 /// marked, then the skips.

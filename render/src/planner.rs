@@ -250,6 +250,9 @@ pub struct RenderPlan {
     /// time.
     pub estimated_saving: f64,
     pub notes: Vec<String>,
+    /// Share of the (probe hit, light) pairs whose light crosses no fibre: where the direct
+    /// lobes are evaluated (the cost model's f).
+    pub lit_fraction: f64,
 }
 
 impl RenderPlan {
@@ -337,6 +340,7 @@ impl RenderPlan {
                 "kept": c.kept, "culled": c.culled, "empty_regions": c.empty_regions, "reason": c.reason,
             })),
             "skipped_share": self.skipped_share,
+            "lit_fraction": self.lit_fraction,
             "estimated_saving": self.estimated_saving,
             "notes": self.notes,
         })
@@ -764,6 +768,7 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
         skipped_share: 0.0,
         estimated_saving: 0.0,
         notes: Vec::new(),
+        lit_fraction: 0.0,
     };
     if settings.mode == Mode::Path {
         plan.notes.push("path mode: the reference is never simplified; every term kept".into());
@@ -778,6 +783,7 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
     let light = |p: &HitParts| p.light;
     let with_amb = |p: &HitParts| [0, 1, 2].map(|c| p.light[c] + p.ambient_max[c]);
     let lit_fraction = parts.iter().map(|p| p.lit).sum::<f64>() / (parts.len() as f64 * scene.lights.len().max(1) as f64);
+    plan.lit_fraction = lit_fraction;
     let mut budget = opts.bound;
     for term in Term::ALL {
         let (share, p95) = match term {
@@ -1013,19 +1019,7 @@ mod tests {
         assert!(plan.skipped_share <= opts.bound);
         let mut planned = scene(0.0006);
         plan.apply(&mut planned);
-        let mean = |sc: &RenderScene| {
-            let o = render(sc, &settings, &|_, _| {}).unwrap();
-            let (mut m, mut n) = ([0.0; 3], 0.0);
-            for (p, &c) in o.image.pixels.iter().zip(&o.coverage) {
-                if c >= 0.5 {
-                    for k in 0..3 {
-                        m[k] += p[k];
-                    }
-                    n += 1.0;
-                }
-            }
-            m.map(|v| v / n)
-        };
+        let mean = |sc: &RenderScene| hair_mean(&render(sc, &settings, &|_, _| {}).unwrap());
         let (a, b) = (mean(&full), mean(&planned));
         for c in 0..3 {
             assert!(a[c] > b[c], "the environment adds light (else the test proves nothing)");
