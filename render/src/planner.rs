@@ -232,9 +232,10 @@ impl Culling {
 }
 
 /// Share of a render's wall time that scales with the number of strands built (strand
-/// preparation, BVH build, part of the traversal): `melanin bench --quick` measured a saving of
-/// 9% for 47% of the strands culled on the head zoom (0.19); re-measure with the bench.
-pub const CULL_COST_SHARE: f64 = 0.2;
+/// preparation, BVH build, part of the traversal): `melanin bench --quick --repeats 5` measured
+/// a CPU saving of 10% for 47% of the strands culled on the head zoom (0.21; session 3, whole
+/// segments swept); re-measure with the bench (the cull row's note prints the implied value).
+pub const CULL_COST_SHARE: f64 = 0.21;
 
 /// A render plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -348,27 +349,36 @@ impl RenderPlan {
 }
 
 /// Cost model of the planner's estimated savings: the work per camera hit on the hair, in units
-/// of one light's (an exact shadow ray through the BVH and the dual-scattering shading).
-/// Fitted from the skips table of `melanin bench --quick` (docs/regress.md "Re-measuring":
-/// each constant from its row's measured saving s, the fraction of the render's wall time):
+/// of one light's (the camera ray, an exact shadow ray through the BVH and the dual-scattering
+/// shading). Fitted in session 3 (after the TRRT+ residual lobe) from `melanin bench --quick
+/// --repeats 5` on process CPU time (docs/regress.md "Re-measuring"; the bench prints the
+/// constant each skip row implies in its note) and, for the lobes, from a one-thread
+/// measurement (`cargo test --release -p melanin-render --test lobe_mask -- --ignored
+/// --nocapture`, `lobe_costs_for_the_planner`):
 ///
 /// * [`AMBIENT_DIR_COST`] a, one ambient direction read from the density grids: the ambient
-///   row of a one-light scene with 16 directions saves s = 16 a / (1 + 16 a), so
-///   a = s / (16 (1 - s)). A direction traced exactly ([`FibreCount::Rays`]) costs about 1.
-/// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light (root solving,
-///   Fresnel, attenuation and M_p of that lobe; TRT's includes the residual lobe's h-average):
-///   evaluated only where the light crosses no fibre (the probe's lit fraction f), so a
-///   one-light scene with ambient a saves s = c f / (1 + 16 a) and c = s (1 + 16 a) / f.
+///   row of a one-light scene with k = 16 directions saves s = k a / (1 + k a), so
+///   a = s / (k (1 - s)). Measured s = 47-49% CPU on the three swatches: a = 0.056-0.059. A
+///   direction counted exactly ([`FibreCount::Rays`]) costs about 1.
+/// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light work (its root
+///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe's 16-point
+///   h-average, most of its cost), evaluated only where the light crosses no fibre (the
+///   probe's lit fraction f), so a one-light scene saves s = c f / (1 + k a) and
+///   c = s (1 + k a) / f. TRT: 0.15-0.16 from the bench rows that resolve it (front, dark
+///   studio; 0.19-0.27 on one thread, which leaves out the image loop's other work). TT: below
+///   the bench's resolution (+-5% CPU between paired runs; implied -0.08 to 0.08) and
+///   -0.11 to 0.02 on one thread (one root of a cubic): 0.02.
 /// * Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved nothing
-///   measurable (within the timing noise): their parts of the shading are a few table reads,
-///   and the shadow ray that counts fibres is traced either way (an any-hit ray for d_f = 0
-///   would change that; it does not exist yet), so their cost is 0 and the planner keeps them
-///   even where they are negligible.
+///   measurable (-3% to 6% CPU, within the noise): their parts of the shading are a few table
+///   reads, and the shadow ray that counts fibres is traced either way (an any-hit ray for
+///   d_f = 0 would change that; it does not exist yet), so their cost is 0 and the planner
+///   keeps them even where they are negligible.
 ///
 /// The model leaves out the fixed set-up (strands, BVH, table, grids), so it overstates the
-/// saving of small renders a little and understates nothing.
-pub const AMBIENT_DIR_COST: f64 = 0.06;
-pub const TT_COST: f64 = 0.05;
+/// saving of small renders a little. A cheaper residual lobe (a tabulated h-average) would
+/// lower TRT_COST: re-measure after such a change.
+pub const AMBIENT_DIR_COST: f64 = 0.058;
+pub const TT_COST: f64 = 0.02;
 pub const TRT_COST: f64 = 0.15;
 pub const GLOBAL_COST: f64 = 0.0;
 pub const BACKSCATTER_COST: f64 = 0.0;

@@ -88,3 +88,87 @@ fn the_shading_drops_only_the_direct_lobe() {
 fn dir(theta: f64, phi: f64) -> DVec3 {
     DVec3::new(theta.cos() * phi.cos(), theta.cos() * phi.sin(), theta.sin())
 }
+
+/// The direct lobes' costs of the planner's cost model (planner.rs "Cost model": TT_COST,
+/// TRT_COST), measured on one thread: per camera hit of a lit swatch, the work of one light (the
+/// camera ray, the exact shadow ray and the dual-scattering shading) against the shading with a
+/// lobe masked. Run: `cargo test --release -p melanin-render --test lobe_mask -- --ignored
+/// --nocapture`.
+#[test]
+#[ignore = "timing print: measures the planner's TT_COST / TRT_COST (no assertion on time)"]
+fn lobe_costs_for_the_planner() {
+    use melanin_render::scene::{Overrides, SceneFile};
+    use std::time::Instant;
+    let text = r#"{
+        "hair": { "swatch": { "strands": 900, "points_per_strand": 49 } },
+        "regions": [ { "name": "all", "eumelanin": 0.2, "pheomelanin": 0.1 } ],
+        "camera": { "projection": "orthographic", "position": [-4, 0, 100], "look_at": [-4, 0, 0], "ortho_scale": 30 },
+        "lights": [ { "direction": [0.3, 0.5, 0.8], "irradiance": [1, 1, 1] } ],
+        "render": { "width": 96, "height": 96, "spp": 1 }
+    }"#;
+    let sf = SceneFile::parse(text, std::path::Path::new("swatch.json")).unwrap();
+    let (scene, _, _) = sf.build(&Overrides::default()).unwrap();
+    let cam = &scene.camera;
+    // Camera hits (fixed), with their light queries.
+    let mut hits = Vec::new();
+    for y in 0..cam.height {
+        for x in 0..cam.width {
+            let (o, d) = cam.ray(x as f64 + 0.5, y as f64 + 0.5);
+            if let Some(h) = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) {
+                hits.push((o, d, h));
+            }
+        }
+    }
+    let wi = scene.lights[0].direction;
+    let light_work = || {
+        let mut acc = 0.0;
+        for (o, d, _) in &hits {
+            let h = scene.bvh.intersect(*o, *d, 0.0, f64::INFINITY, None).unwrap();
+            let ex = scene.bvh.self_exclusion(h.strand, h.segment, h.point, wi);
+            let n = scene.bvh.count_crossings(h.point, wi, 0.0, f64::INFINITY, Some(ex)) as f64;
+            acc += scene.shading.shade_rgb(wi, -*d, h.tangent, scene.absorption.sigma_a(h.strand, h.t), n)[1];
+        }
+        acc
+    };
+    let lit: Vec<_> = hits
+        .iter()
+        .filter(|(_, _, h)| {
+            let ex = scene.bvh.self_exclusion(h.strand, h.segment, h.point, wi);
+            scene.bvh.count_crossings(h.point, wi, 0.0, f64::INFINITY, Some(ex)) == 0
+        })
+        .map(|(_, d, h)| (-*d, h.tangent, scene.absorption.sigma_a(h.strand, h.t)))
+        .collect();
+    let shade = |ds: &DualScattering| {
+        let mut acc = 0.0;
+        for (wo, u, s) in &lit {
+            acc += ds.shade_rgb(wi, *wo, *u, *s, 0.0)[1];
+        }
+        acc
+    };
+    let best = |f: &dyn Fn() -> f64| {
+        (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                std::hint::black_box(f());
+                t.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let t_light = best(&light_work) / hits.len() as f64;
+    let mut masked = scene.shading.clone();
+    let t_full = best(&|| shade(&scene.shading)) / lit.len() as f64;
+    masked.direct_lobes = [true, false, true];
+    let t_no_tt = best(&|| shade(&masked)) / lit.len() as f64;
+    masked.direct_lobes = [true, true, false];
+    let t_no_trt = best(&|| shade(&masked)) / lit.len() as f64;
+    println!(
+        "{} hits ({} lit): one light {:.2} us per hit; lit shading {:.2} us, without TT {:.2} us, without TRT {:.2} us",
+        hits.len(),
+        lit.len(),
+        1e6 * t_light,
+        1e6 * t_full,
+        1e6 * t_no_tt,
+        1e6 * t_no_trt
+    );
+    println!("TT_COST = {:.3}, TRT_COST = {:.3} (of one light's work per lit hit)", (t_full - t_no_tt) / t_light, (t_full - t_no_trt) / t_light);
+}
