@@ -841,6 +841,7 @@ fn why(term: Term, scene: &RenderScene) -> String {
         Term::Global => "little light reaches the hair through other fibres (dark hair: a_f^n ~ 0, or few shadowed points):".into(),
         Term::Backscatter => "little light is scattered back by the fibres behind (dark hair or a thin layer):".into(),
         Term::Ambient => "weak environment:".into(),
+        Term::DirectTRT => "TRT crosses the fibre's interior twice (dark hair absorbs it):".into(),
         _ => "small:".into(),
     }
 }
