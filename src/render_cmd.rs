@@ -61,8 +61,8 @@ pub struct Args {
     aov: bool,
 
     /// Render through the planner: skip what the scene does not need within --bound (strands
-    /// outside the view and its shadow volume; ambient, global multiple scattering or local
-    /// backscatter where their share is negligible).
+    /// outside the view and its shadow volume; ambient, global multiple scattering, local
+    /// backscatter or the light's direct TT / TRT lobe where their share is negligible).
     #[arg(long)]
     plan: bool,
 

@@ -232,9 +232,10 @@ impl Culling {
 }
 
 /// Share of a render's wall time that scales with the number of strands built (strand
-/// preparation, BVH build, part of the traversal): `melanin bench --quick --repeats 5` measured
-/// a CPU saving of 10% for 47% of the strands culled on the head zoom (0.21; session 3, whole
-/// segments swept); re-measure with the bench (the cull row's note prints the implied value).
+/// preparation, BVH build, part of the traversal): `melanin bench --quick` measured CPU savings
+/// of 10%, -9% and 8% for 47% of the strands culled on the head zoom in three session-3 runs
+/// (0.21, -0.19, 0.17; session 2: 0.19), so this is known to +-0.05 at best; re-measure with
+/// the bench (the cull row's note prints the implied value).
 pub const CULL_COST_SHARE: f64 = 0.21;
 
 /// A render plan.
@@ -358,16 +359,18 @@ impl RenderPlan {
 ///
 /// * [`AMBIENT_DIR_COST`] a, one ambient direction read from the density grids: the ambient
 ///   row of a one-light scene with k = 16 directions saves s = k a / (1 + k a), so
-///   a = s / (k (1 - s)). Measured s = 47-49% CPU on the three swatches: a = 0.056-0.059. A
-///   direction counted exactly ([`FibreCount::Rays`]) costs about 1.
+///   a = s / (k (1 - s)). Measured s = 47-50% CPU on the three swatches in three runs (one
+///   outlier of 31%): a = 0.056-0.063. A direction counted exactly ([`FibreCount::Rays`])
+///   costs about 1.
 /// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light work (its root
 ///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe's 16-point
 ///   h-average, most of its cost), evaluated only where the light crosses no fibre (the
 ///   probe's lit fraction f), so a one-light scene saves s = c f / (1 + k a) and
-///   c = s (1 + k a) / f. TRT: 0.15-0.16 from the bench rows that resolve it (front, dark
-///   studio; 0.19-0.27 on one thread, which leaves out the image loop's other work). TT: below
-///   the bench's resolution (+-5% CPU between paired runs; implied -0.08 to 0.08) and
-///   -0.11 to 0.02 on one thread (one root of a cubic): 0.02.
+///   c = s (1 + k a) / f. TRT: the median of the nine bench rows (three swatches, three runs) is
+///   0.15 (range -0.14 to 0.32: the quick bench's CPU noise is +-5-10%, the saving 6%); 0.19-0.27
+///   on one thread, which leaves out the image loop's other work. TT: below the bench's
+///   resolution (implied -0.08 to 0.14) and -0.11 to 0.02 on one thread (one root of a cubic):
+///   0.02.
 /// * Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved nothing
 ///   measurable (-3% to 6% CPU, within the noise): their parts of the shading are a few table
 ///   reads, and the shadow ray that counts fibres is traced either way (an any-hit ray for
