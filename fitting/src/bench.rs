@@ -277,7 +277,10 @@ fn process_cpu_seconds() -> Option<f64> {
 /// Runs every setting `repeats` times, round-robin (one run of each setting per round), so
 /// that changes in the machine's load fall on all settings alike. Returns each setting's runs
 /// and its last output.
-fn run_rounds(sf: &SceneFile, size: u32, sets: &[RSet], repeats: usize, bound: f64, progress: &mut dyn FnMut(&str), label: &str) -> Result<Vec<(Vec<f64>, Vec<f64>, RenderRun)>, String> {
+/// Per setting: its wall seconds and CPU seconds per round, and its last run.
+type Rounds = Vec<(Vec<f64>, Vec<f64>, RenderRun)>;
+
+fn run_rounds(sf: &SceneFile, size: u32, sets: &[RSet], repeats: usize, bound: f64, progress: &mut dyn FnMut(&str), label: &str) -> Result<Rounds, String> {
     let mut runs: Vec<Vec<f64>> = vec![Vec::new(); sets.len()];
     let mut cpus: Vec<Vec<f64>> = vec![Vec::new(); sets.len()];
     let mut last: Vec<Option<RenderRun>> = (0..sets.len()).map(|_| None).collect();
