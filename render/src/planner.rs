@@ -366,10 +366,11 @@ impl RenderPlan {
 ///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe's 16-point
 ///   h-average, most of its cost), evaluated only where the light crosses no fibre (the
 ///   probe's lit fraction f), so a one-light scene saves s = c f / (1 + k a) and
-///   c = s (1 + k a) / f. TRT: the median of the nine bench rows (three swatches, three runs) is
-///   0.15 (range -0.14 to 0.32: the quick bench's CPU noise is +-5-10%, the saving 6%); 0.19-0.27
-///   on one thread, which leaves out the image loop's other work. TT: below the bench's
-///   resolution (implied -0.08 to 0.14) and -0.11 to 0.02 on one thread (one root of a cubic):
+///   c = s (1 + k a) / f. TRT: 0.19-0.27 on one thread, per hit (the model's unit); the full-size
+///   bench (192 px, 16 spp) implies 0.23 on the dark studio (0.6 on two scenes whose baseline
+///   was slow: their rows that remove no work also "saved" 8-11%), the quick bench 0.15 (median
+///   of nine rows: its fixed set-up dilutes the per-hit share): 0.25. TT: below the benches'
+///   resolution (implied -0.08 to 0.25) and -0.11 to 0.02 on one thread (one root of a cubic):
 ///   0.02.
 /// * Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved nothing
 ///   measurable (-3% to 6% CPU, within the noise): their parts of the shading are a few table
@@ -382,7 +383,7 @@ impl RenderPlan {
 /// lower TRT_COST: re-measure after such a change.
 pub const AMBIENT_DIR_COST: f64 = 0.058;
 pub const TT_COST: f64 = 0.02;
-pub const TRT_COST: f64 = 0.15;
+pub const TRT_COST: f64 = 0.25;
 pub const GLOBAL_COST: f64 = 0.0;
 pub const BACKSCATTER_COST: f64 = 0.0;
 
