@@ -37,7 +37,7 @@ fn run_quick(tag: &str) -> (std::process::Output, Value, String) {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!stderr.contains("panicked"), "{stderr}");
     let text = std::fs::read_to_string(&report).unwrap_or_else(|e| panic!("no report ({e}); stdout:\n{stdout}\nstderr:\n{stderr}"));
-    assert!(!dir.join("report.json.tmp").exists(), "the report is written atomically");
+    assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")), "the report is written atomically (no temporary file left)");
     let v: Value = serde_json::from_str(&text).expect("the report is JSON");
     assert_eq!(v["schema"], "melanin-regress/1");
     let _ = std::fs::remove_dir_all(&dir);

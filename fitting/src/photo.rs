@@ -167,7 +167,7 @@ impl Photo {
     }
 }
 
-/// Writes linear RGB as an 8-bit sRGB PNG (atomically: NAME.tmp, then rename).
+/// Writes linear RGB as an 8-bit sRGB PNG (atomically, see [`save_atomic`]).
 pub fn save_srgb_png(path: &Path, width: usize, height: usize, rgb: &[[f64; 3]]) -> Result<(), String> {
     let mut buf = image::RgbImage::new(width as u32, height as u32);
     for (i, px) in buf.pixels_mut().enumerate() {
@@ -177,22 +177,10 @@ pub fn save_srgb_png(path: &Path, width: usize, height: usize, rgb: &[[f64; 3]])
     save_atomic(path, &DynamicImage::ImageRgb8(buf), image::ImageFormat::Png)
 }
 
-/// Saves an image atomically (NAME.tmp beside it, then rename) in the given format.
+/// Saves an image atomically (a temporary file beside it, then rename:
+/// [`melanin_render::atomic_file`]) in the given format.
 pub fn save_atomic(path: &Path, img: &DynamicImage, fmt: image::ImageFormat) -> Result<(), String> {
-    let tmp = tmp_path(path);
-    img.save_with_format(&tmp, fmt)
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
-    })
-}
-
-/// `NAME.tmp` beside `path`.
-pub fn tmp_path(path: &Path) -> std::path::PathBuf {
-    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-    name.push(".tmp");
-    path.with_file_name(name)
+    melanin_render::atomic_file::replace_with(path, |tmp| img.save_with_format(tmp, fmt).map_err(|e| e.to_string()))
 }
 
 #[cfg(test)]

@@ -701,13 +701,14 @@ fn write_photo(case: &Case, out: &RenderOutput, plan: &PhotoPlan, path: &Path) -
     match case.format {
         Format::Png => crate::photo::save_atomic(path, &img, image::ImageFormat::Png),
         Format::Exr => crate::photo::save_atomic(path, &img, image::ImageFormat::OpenExr),
-        Format::Jpeg(q) => {
-            let f = std::fs::File::create(path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        Format::Jpeg(q) => melanin_render::atomic_file::replace_with(path, |tmp| {
+            let f = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
             let mut wr = std::io::BufWriter::new(f);
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut wr, q)
                 .encode_image(&img)
-                .map_err(|e| format!("cannot encode {}: {e}", path.display()))
-        }
+                .map_err(|e| e.to_string())?;
+            std::io::Write::flush(&mut wr).map_err(|e| e.to_string())
+        }),
     }
 }
 

@@ -26,7 +26,6 @@
 //! ```
 use crate::compare::Quality;
 use crate::fit::FitState;
-use crate::photo::tmp_path;
 use melanin_render::absorption::{sigma_a_rho, to_blender, to_pbrt, Melanin};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -206,21 +205,16 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
     }
 }
 
-/// Writes the JSON atomically (NAME.tmp, then rename).
+/// Writes the JSON atomically (a temporary file beside it, then rename).
 pub fn write_json(doc: &FitJson, path: &std::path::Path) -> Result<(), String> {
     write_json_atomic(path, doc)
 }
 
-/// Writes any serialisable value as pretty JSON, atomically (NAME.tmp beside it, then rename):
+/// Writes any serialisable value as pretty JSON, atomically (a temporary file beside it, then rename):
 /// the fit result, the regression and bench reports, the suite's scenes and specs.
 pub fn write_json_atomic(path: &std::path::Path, v: &impl Serialize) -> Result<(), String> {
     let text = serde_json::to_string_pretty(v).map_err(|e| format!("cannot encode {}: {e}", path.display()))? + "\n";
-    let tmp = tmp_path(path);
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
-    })
+    melanin_render::atomic_file::write_bytes(path, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 #[cfg(test)]

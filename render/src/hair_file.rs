@@ -27,8 +27,7 @@
 
 use crate::strands::{GeometryError, HairModel, SanitizeReport, Strand};
 use glam::DVec3;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const HEADER_LEN: usize = 128;
 const FLAG_SEGMENTS: u32 = 1;
@@ -228,7 +227,7 @@ pub fn parse_hair(bytes: &[u8], path: &Path) -> Result<HairFile, GeometryError> 
     })
 }
 
-/// Writes `model` as a .hair file, atomically (`PATH.tmp` then rename). Flags are segments +
+/// Writes `model` as a .hair file, atomically ([`crate::atomic_file`]). Flags are segments +
 /// points, plus a thickness array when the strands' radii differ (else default_thickness =
 /// 2 x the common radius). Points are stored as f32. Root UVs are not stored (the format has
 /// no field for them). Err for an empty or invalid model, a strand of over 65 536 points, or one
@@ -338,20 +337,8 @@ fn f32_diameter(radius: f64) -> f32 {
     ((2.0 * radius) as f32).max(f32::from_bits(1))
 }
 
-/// Writes `bytes` to `PATH.tmp` beside `path`, syncs, then renames over `path`, so a reader
-/// never sees a half-written file.
+/// Writes `bytes` atomically ([`crate::atomic_file::write_bytes`]), so a reader never sees a
+/// half-written file.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GeometryError> {
-    let mut tmp: PathBuf = path.as_os_str().to_owned().into();
-    tmp.as_mut_os_string().push(".tmp");
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        GeometryError::io(path, e)
-    })
+    crate::atomic_file::write_bytes(path, bytes).map_err(|e| GeometryError::io(path, e))
 }

@@ -1,7 +1,7 @@
 //! Image files: linear RGB inside, linear f32 OpenEXR or 8-bit sRGB PNG at the file edge.
 //!
 //! Values are clamped to [0, 1] only when encoding 8-bit PNG (EXR keeps the full range).
-//! Every file is written atomically: encoded to `NAME.tmp` beside the target, then renamed, so
+//! Every file is written atomically: encoded to a temporary file beside the target ([`crate::atomic_file`]), then renamed, so
 //! a reader never sees half a file and a failed render leaves the old file in place.
 use image::{ImageFormat, Rgb, Rgb32FImage, RgbImage};
 use std::path::{Path, PathBuf};
@@ -85,23 +85,10 @@ impl FileKind {
     }
 }
 
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(".tmp");
-    PathBuf::from(s)
-}
-
-/// Encodes with `save` into NAME.tmp, then renames over NAME.
+/// Encodes with `save` into a temporary file beside NAME, then renames it over NAME
+/// ([`crate::atomic_file`]).
 fn atomic(path: &Path, save: impl FnOnce(&Path) -> Result<(), image::ImageError>) -> Result<(), String> {
-    let tmp = tmp_path(path);
-    if let Err(e) = save(&tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(format!("{}: cannot write: {e}", path.display()));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: cannot rename {} into place: {e}", path.display(), tmp.display())
-    })
+    crate::atomic_file::replace_with(path, |tmp| save(tmp).map_err(|e| e.to_string()))
 }
 
 /// Writes `img` as linear f32 EXR or 8-bit sRGB PNG, chosen by the extension.
@@ -218,7 +205,11 @@ mod tests {
                 assert!((a[c].min(1.0) - b[c]).abs() < 0.01, "{a:?} {b:?}");
             }
         }
-        assert!(!dir.join("a.png.tmp").exists());
+        let leftovers: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with(".tmp"))
+            .collect();
+        assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
         assert!(write_image(&dir.join("a.jpg"), &img).unwrap_err().contains(".png"));
         assert_eq!(aov_path(&png, "t", "exr"), dir.join("a.t.exr"));
         std::fs::remove_dir_all(&dir).ok();

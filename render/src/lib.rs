@@ -11,6 +11,7 @@
 //! tangent u pointing root -> tip); directions point away from the shading point.
 
 pub mod absorption;
+pub mod atomic_file;
 pub mod dual_scattering;
 pub mod fiber;
 pub mod marschner;

@@ -209,7 +209,7 @@ fn hair_write_read_round_trip() {
     let m = f32_exact_model();
     write_hair(&path, &m).unwrap();
     assert!(
-        !dir.join("model.hair.tmp").exists(),
+        std::fs::read_dir(&dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")),
         "the temporary file must be renamed away"
     );
     let back = read_hair_file(&path).unwrap();

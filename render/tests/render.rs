@@ -192,7 +192,7 @@ fn exr_png_and_aov_files_are_written_and_readable() {
             assert!((p.pixels[i][c] - v.min(1.0)).abs() < 0.01, "png pixel {i}");
         }
     }
-    assert!(!dir.join("a.exr.tmp").exists() && !dir.join("a.png.tmp").exists());
+    assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")), "no temporary file left");
     std::fs::remove_dir_all(&dir).ok();
 }
 
