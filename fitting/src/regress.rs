@@ -732,6 +732,28 @@ fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value
     let h = out.image.height as usize;
     let mut regions = Vec::new();
     let mut mask_img: Option<image::RgbImage> = None;
+    // The crop a user draws on a swatch: the hair's bounding box inset by 12% of its width and
+    // 5% of its height, which keeps the sparse outer edge (fewer fibres behind, hence less
+    // shadowed than the dense interior the occlusion law describes; docs/fit.md "Limits") out.
+    // One region: that rectangle of its own hair. Several: the painted masks inside the
+    // rectangle of all the hair (the swatch's outer edge is the same for every region).
+    let inset_box = |sel: &dyn Fn(usize) -> bool| -> Option<[usize; 4]> {
+        let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+        for i in (0..w * h).filter(|&i| sel(i)) {
+            let (x, y) = (i % w, i / w);
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        if x1 <= x0 || y1 <= y0 {
+            return None;
+        }
+        let (bw, bh) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
+        let (mx, my) = ((0.12 * bw).round() as usize, (0.05 * bh).round() as usize);
+        Some([x0 + mx, y0 + my, x1 + 1 - x0 - 2 * mx, y1 + 1 - y0 - 2 * my])
+    };
+    let all_hair = inset_box(&|i: usize| out.region[i].is_some() && out.coverage[i] >= 0.5);
     for (r, reg) in case.regions.iter().enumerate() {
         let root = centroid(out, r, 0.0, 0.06).ok_or(format!("region {}: no root pixels", reg.name))?;
         let tip = centroid(out, r, 0.94, 1.0).ok_or(format!("region {}: no tip pixels", reg.name))?;
@@ -742,25 +764,18 @@ fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value
         // bounding box (two_regions: half of the left box was right-region hair).
         match case.hair {
             Hair::Swatch { .. } if case.regions.len() == 1 => {
-                let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
-                for i in (0..w * h).filter(|&i| sel(i)) {
-                    let (x, y) = (i % w, i / w);
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-                if x1 <= x0 || y1 <= y0 {
-                    return Err(format!("region {}: no pixels", reg.name));
-                }
-                let (bw, bh) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
-                let (mx, my) = ((0.12 * bw).round() as usize, (0.05 * bh).round() as usize);
-                v["rects"] = json!([[x0 + mx, y0 + my, x1 + 1 - x0 - 2 * mx, y1 + 1 - y0 - 2 * my]]);
+                let b = inset_box(&sel).ok_or(format!("region {}: no pixels", reg.name))?;
+                v["rects"] = json!([b]);
             }
             _ => {
                 let m = mask_img.get_or_insert_with(|| image::RgbImage::new(w as u32, h as u32));
                 let colour = if r == 0 { [255u8, 0, 0] } else { [0, 0, 255] };
-                let strong = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.75;
+                // Swatches: only inside the inset rectangle of all the hair (above).
+                let in_box = |i: usize| match (&case.hair, all_hair) {
+                    (Hair::Swatch { .. }, Some([bx, by, bw, bh])) => (bx..bx + bw).contains(&(i % w)) && (by..by + bh).contains(&(i / w)),
+                    _ => true,
+                };
+                let strong = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.75 && in_box(i);
                 for y in 1..h - 1 {
                     for x in 1..w - 1 {
                         let i = y * w + x;
