@@ -86,6 +86,24 @@ fn main() {
             println!("  {pol:4.0} deg: mean n {:6.2}, law {law:6.2}", mean_of(l));
         }
     }
+    // Directions behind the hair (away from the camera): the fitter's ambient leaves them out
+    // (docs/fit.md "Ambient"); how many fibres lie between a visible point and the environment
+    // behind, and how often none (light through a gap in the swatch).
+    println!("behind the hair (polar angle from the view axis > 90 deg)");
+    for (name, across) in [("across", true), ("along", false)] {
+        for pol in [100.0f64, 120.0, 150.0, 180.0] {
+            let p = pol.to_radians();
+            let (dx, dy) = if across { (p.sin(), 0.0) } else { (0.0, p.sin()) };
+            let l = cam.right * dx + cam.up * dy + cam.back * p.cos();
+            let ns: Vec<u32> = hits.iter().map(|h| count(h, l) as u32).collect();
+            let m = ns.iter().map(|&n| n as f64).sum::<f64>() / ns.len().max(1) as f64;
+            let p0 = ns.iter().filter(|&&n| n == 0).count() as f64 / ns.len().max(1) as f64;
+            let mut sorted = ns.clone();
+            sorted.sort_unstable();
+            let q = |f: f64| sorted.get(((sorted.len() as f64 - 1.0) * f) as usize).copied().unwrap_or(0);
+            println!("  {name:6} {pol:4.0} deg: mean n {m:6.2}, P(0) {p0:.3}, quartiles {} / {} / {}", q(0.25), q(0.5), q(0.75));
+        }
+    }
     // The scene's own (first) light, in the camera's axes (across = camera right for vertical strands).
     if let Some(light) = sc.lights.first() {
         let l = light.direction.normalize();

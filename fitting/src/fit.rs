@@ -157,7 +157,7 @@ pub fn run_fit_with(
         *t = Instant::now();
     };
     let mut t = Instant::now();
-    let config = SurrogateConfig { tilt_spread: spec.model.tilt_spread, ..config };
+    let config = SurrogateConfig { tilt_spread: spec.model.tilt_spread, behind_fibres: spec.model.behind_fibres, ..config };
 
     progress("regions");
     let px = region_pixels(spec, photo)?;

@@ -850,8 +850,18 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
         "regions": spec_regions(case, &out, dir)?,
         "knots": case.knots,
     });
+    let mut model = serde_json::Map::new();
     if case.ambient_known {
-        spec_json["model"] = json!({"ambient": case.ambient});
+        model.insert("ambient".into(), json!(case.ambient));
+    }
+    // The swatches hang free in a uniform environment, which also lights them through the
+    // hair from behind (docs/fit.md "Ambient"): what a user states for such a photo. The
+    // fitter then uses its calibrated count of fibres behind (spec::BEHIND_FIBRES).
+    if matches!(case.hair, Hair::Swatch { .. }) && case.ambient > 0.0 {
+        model.insert("ambient_behind".into(), json!(true));
+    }
+    if !model.is_empty() {
+        spec_json["model"] = Value::Object(model);
     }
     let spec_path = dir.join("spec.json");
     write_json_atomic(&spec_path, &spec_json)?;

@@ -104,6 +104,11 @@ pub struct ModelOptions {
     pub ambient: Ambient,
     /// Scale of the R lobe (see [`Specular`]).
     pub specular: Specular,
+    /// Fibres between a visible point and the environment straight behind the hair (key
+    /// `model.ambient_behind`): 0 (default, `false`): nothing lights the hair from behind (a
+    /// head, a dark backdrop); `true`: [`BEHIND_FIBRES`], a swatch hanging free in the
+    /// environment; a number: that count.
+    pub behind_fibres: f64,
 }
 
 /// Default spread of the out-of-plane tilt: 6 degrees, the rms slope of gently wavy hair lying
@@ -118,6 +123,12 @@ pub const DEFAULT_TILT_SPREAD_DEG: f64 = 6.0;
 /// same scene, with P(n) = 0.78, 0.146, 0.045, 0.018, ...). Other directions follow
 /// `surrogate::occlusion_depth`. 0.75 when the shadow rays started at the fibre axis.
 pub const DEFAULT_DEPTH: f64 = 0.34;
+/// Fibres straight behind a visible point of a free-hanging swatch (`model.ambient_behind`
+/// true): 12.4 on the calibration swatch data/swatch.json (2000 strands; quartiles 10 / 12 /
+/// 15), by shadow rays from the surface point the camera ray entered (`cargo run --release -p
+/// melanin-fitting --example occlusion -- data/swatch.json 82,25,92,205`, section "behind the
+/// hair"). Other directions behind: `surrogate::behind_depth`.
+pub const BEHIND_FIBRES: f64 = 12.4;
 
 impl Default for ModelOptions {
     fn default() -> Self {
@@ -126,6 +137,7 @@ impl Default for ModelOptions {
             depth: Depth::Auto,
             ambient: Ambient::Fit,
             specular: Specular::Fit,
+            behind_fibres: 0.0,
         }
     }
 }
@@ -205,6 +217,8 @@ struct RawModel {
     ambient: Option<Value>,
     #[serde(default)]
     specular: Option<Value>,
+    #[serde(default)]
+    ambient_behind: Option<Value>,
 }
 
 /// Maximum knots per curve: more than the t-bins of a crop can identify.
@@ -595,6 +609,17 @@ fn parse_model(v: &Value) -> Result<ModelOptions, SpecError> {
             None => Specular::Fit,
         };
     }
+    if let Some(b) = raw.ambient_behind {
+        m.behind_fibres = match &b {
+            Value::Bool(true) => BEHIND_FIBRES,
+            Value::Bool(false) => 0.0,
+            Value::Number(n) => match n.as_f64() {
+                Some(x) if (0.0..=200.0).contains(&x) => x,
+                _ => return err(format!("key `model.ambient_behind`: {b} is not in [0, 200]")),
+            },
+            _ => return err(format!("key `model.ambient_behind`: {b} is not true, false or a number of fibres")),
+        };
+    }
     Ok(m)
 }
 
@@ -760,7 +785,12 @@ mod tests {
         assert_eq!(s.model.ambient, Ambient::Fixed(0.02));
         assert_eq!(s.model.specular, Specular::Fit);
         assert_eq!(s.model.depth, Depth::Fit);
+        assert_eq!(s.model.behind_fibres, 0.0, "nothing behind by default");
+        assert_eq!(mk(r#"{"ambient_behind": true}"#).unwrap().model.behind_fibres, BEHIND_FIBRES);
+        assert_eq!(mk(r#"{"ambient_behind": 5}"#).unwrap().model.behind_fibres, 5.0);
         for (m, key) in [
+            (r#"{"ambient_behind": "yes"}"#, "model.ambient_behind"),
+            (r#"{"ambient_behind": -2}"#, "model.ambient_behind"),
             (r#"{"ambient": -1}"#, "model.ambient"),
             (r#"{"specular": "yes"}"#, "model.specular"),
             (r#"{"depth": 50}"#, "model.depth"),

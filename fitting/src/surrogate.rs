@@ -130,6 +130,10 @@ pub struct SurrogateConfig {
     /// Gauss-Legendre nodes in cos(polar angle) and azimuth steps of the ambient half-space.
     pub ambient_polar: usize,
     pub ambient_azimuth: usize,
+    /// Fibres between a visible point and the environment straight behind the hair (0: no
+    /// light from behind, a head or a dark backdrop; spec `model.ambient_behind`). Other
+    /// directions behind follow [`behind_depth`].
+    pub behind_fibres: f64,
 }
 
 impl Default for SurrogateConfig {
@@ -142,6 +146,7 @@ impl Default for SurrogateConfig {
             layers: 8,
             ambient_polar: 4,
             ambient_azimuth: 8,
+            behind_fibres: 0.0,
         }
     }
 }
@@ -268,6 +273,21 @@ pub fn occlusion_depth(d: DVec3, alpha: f64) -> f64 {
     let [ra, rc, rz] = DEPTH_REFERENCE;
     crate::spec::DEFAULT_DEPTH * g(d.x * c + d.y * s, d.y * c - d.x * s, d.z) / g(ra, rc, rz)
 }
+/// Mean fibres between a visible fibre point and a direction `d` BEHIND the hair (d.z < 0),
+/// for a strand at in-plane angle `alpha`, when `straight` fibres lie straight behind it: a
+/// path through a layer of strands crosses as many of them as its length projected on the
+/// plane across the strands, straight |d_across, d_z| / |d_z|. Measured on the calibration
+/// swatch data/swatch.json (fitting/examples/occlusion.rs, section "behind the hair"): 12.4
+/// straight back; across 14.3 / 24.2 at 150 / 120 deg (law 14.4 / 24.9); along the strands
+/// 12.5 at 120-150 deg (law 12.4).
+pub fn behind_depth(d: DVec3, alpha: f64, straight: f64) -> f64 {
+    let d = d.normalize_or_zero();
+    let (c, s) = (alpha.cos(), alpha.sin());
+    let across = d.y * c - d.x * s;
+    let z = d.z.abs().max(0.02);
+    straight * (across * across + z * z).sqrt() / z
+}
+
 /// The direction [`crate::spec::DEFAULT_DEPTH`] was measured at, in the strand's axes (along,
 /// across, toward the camera): the light of the calibration swatch data/swatch.json
 /// ((0.3, 0.5, 1.0) in camera space, strands vertical), 31.4 deg off the view.
@@ -298,11 +318,36 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Tab
             dirs.push((DVec3::new(st * ph.cos(), st * ph.sin(), mu), mw * dphi));
         }
     }
-    let items: Vec<(usize, usize)> = (0..config.layers).flat_map(|j| (0..dirs.len()).map(move |d| (j, d))).collect();
+    let front = dirs.len();
+    // Behind the hair (d.z < 0, when the environment surrounds it): the same nodes mirrored,
+    // each through its own fibre count (not a geometric distribution: behind, every point
+    // lies behind the whole hair layer; the counts on the calibration swatch are 10 / 12 / 15
+    // at the quartiles straight back).
+    if config.behind_fibres > 0.0 {
+        for i in 0..front {
+            let (d, w) = dirs[i];
+            dirs.push((DVec3::new(d.x, d.y, -d.z), w));
+        }
+    }
+    let items: Vec<(usize, usize)> = (0..config.layers)
+        .flat_map(|j| (0..front).map(move |d| (j, d)))
+        .chain((front..dirs.len()).map(|d| (usize::MAX, d)))
+        .collect();
     let parts: Vec<Vec<f64>> = items
         .par_iter()
         .map(|&(j, d)| {
             let (w_dir, dw) = dirs[d];
+            if j == usize::MAX {
+                let n = behind_depth(w_dir, 0.0, config.behind_fibres);
+                let mut acc = vec![0.0; grid.n];
+                for &(tau, tw) in &tilts {
+                    let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), n);
+                    for (a, v) in acc.iter_mut().zip(c) {
+                        *a += dw * tw * sanitize(v);
+                    }
+                }
+                return acc;
+            }
             // P(n = j) of this direction's occlusion.
             let pj = depth_weights(occlusion_depth(w_dir, 0.0), config.layers)[j];
             let mut acc = vec![0.0; grid.n];
@@ -532,6 +577,41 @@ pub(crate) mod tests {
         for alpha in [0.7, 2.0, 4.0] {
             assert!((integ(alpha) - a).abs() < 1e-3 * a, "{alpha}");
         }
+    }
+
+    #[test]
+    fn environment_behind_the_hair_adds_light_through_its_fibre_count() {
+        // The law: 12.4 straight back; across the strands the path's projection across them
+        // grows as 1 / |d_z| (measured 24.2 at 120 deg), along them it does not (12.5).
+        // Polar angle from the view axis, azimuth from the strand (0: along, 90: across).
+        let back = |pol: f64, az: f64| {
+            let (p, a) = (f64::to_radians(pol), f64::to_radians(az));
+            DVec3::new(p.sin() * a.cos(), p.sin() * a.sin(), p.cos())
+        };
+        assert!((behind_depth(back(180.0, 0.0), 0.0, 12.4) - 12.4).abs() < 1e-9);
+        assert!((behind_depth(back(120.0, 90.0), 0.0, 12.4) - 24.8).abs() < 0.1);
+        assert!((behind_depth(back(120.0, 0.0), 0.0, 12.4) - 12.4).abs() < 0.1);
+        // A fibre that transmits light from every side, 0.9 per fibre crossed.
+        struct Through;
+        impl PixelPhysics for Through {
+            fn shade(&self, _wi: DVec3, _wo: DVec3, _t: DVec3, s: f64, n: f64) -> f64 {
+                0.1 * (-s).exp() * 0.9f64.powf(n)
+            }
+            fn shade_r(&self, _wi: DVec3, _wo: DVec3, _t: DVec3) -> f64 {
+                0.0
+            }
+        }
+        let cfg = SurrogateConfig { tilt_nodes: 1, ..Default::default() };
+        let front = build_ambient(&Through, cfg);
+        let both = build_ambient(&Through, SurrogateConfig { behind_fibres: 12.4, ..cfg });
+        let s0 = 0.0;
+        let added = both.eval(s0) - front.eval(s0);
+        // Straight-back transmission 0.9^12.4 = 0.27, less toward grazing: between 0 and that
+        // over the back half-space (2 pi sr) of 0.1 / sr.
+        assert!(added > 0.0 && added < 0.1 * 0.9f64.powf(12.4) * std::f64::consts::TAU, "{added}");
+        assert!(added > 0.2 * 0.1 * 0.9f64.powf(12.4) * std::f64::consts::TAU, "{added}");
+        // Proportional to the body term at every sigma_a (the physics' exp(-s)).
+        assert!(((both.eval(1.0) - front.eval(1.0)) / added - (-1.0f64).exp()).abs() < 1e-3);
     }
 
     #[test]
