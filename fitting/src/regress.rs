@@ -256,11 +256,14 @@ pub fn cases(suite: Suite) -> Vec<Case> {
                 f,
             )
         },
+        // Knots every 0.2 in t: a user choosing knots for hair whose colour visibly steps
+        // within a fifth of its length needs a spacing no wider than the step (4 knots, every
+        // 0.33, cannot follow it: the fit then put a black knot at t 0.67; docs/fit.md "Limits").
         Case {
-            knots: 4,
+            knots: 6,
             ..base(
                 "grey_roots",
-                "grey roots: rho 0.02 to t 0.25, brown from t 0.45, 4 knots",
+                "grey roots: rho 0.02 to t 0.25, brown from t 0.45, 6 knots",
                 vec![region(
                     "hair",
                     lin(&[(0.0, 0.02), (0.25, 0.02), (0.45, 0.20), (1.0, 0.20)]),

@@ -19,6 +19,7 @@
 //!   "white_balance": [r, g, b],
 //!   "light": {"direction": [x, y, z], "source": "given" | "flash" | "fitted"},
 //!   "ambient": a, "ambient_fit": {"source": "given" | "fitted", "log_std": s}, "depth": D,
+//!   "specular": k,
 //!   "loss": L, "iterations": N, "seconds": S,
 //!   "quality": {"delta_e00_mean": m, "delta_e00_p95": p},
 //!   "warnings": ["...", ...]
@@ -123,6 +124,8 @@ pub struct FitJson {
     pub ambient: f64,
     pub ambient_fit: AmbientJson,
     pub depth: f64,
+    /// The R-lobe scale (fitted, or the spec's `model.specular`).
+    pub specular: f64,
     pub loss: f64,
     pub iterations: u64,
     pub seconds: f64,
@@ -198,6 +201,7 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
         ambient: r6(state.physical.ambient),
         ambient_fit: AmbientJson { source: state.ambient_source, log_std: r6(state.ambient_log_std) },
         depth: r6(state.mean_light_depth),
+        specular: r6(state.physical.specular),
         loss: r6(state.loss),
         iterations: state.iterations,
         seconds: r6(state.seconds),
