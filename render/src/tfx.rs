@@ -2,7 +2,10 @@
 //!
 //! Both versions start with a little-endian f32 version number, then u32 strand count and u32
 //! vertices per strand (every strand of a file has the same count). All strands in a file are
-//! guide strands; follow strands are a run-time effect and are not generated here.
+//! guide strands; TressFX's renderer adds follow strands around each guide at run time. A
+//! `.tfx` file read alone gives the guides; a `.tfxproj` project gives the guides plus the
+//! follow strands its lines declare (see [`read_tfxproj`] and [`FollowHairs`]), as TressFX
+//! renders the project.
 //!
 //! Version 3 (TressFX 3.x `TressFXFileObject`, 296-byte header):
 //!
@@ -70,6 +73,85 @@ pub struct TfxOptions {
     /// Fibre radius in file units; None = `DEFAULT_RADIUS_FRACTION` x the diagonal of the
     /// points' bounding box.
     pub radius: Option<f64>,
+    /// Projects only: read the guide strands alone, without the follow strands the project
+    /// declares (default false: guides and follow strands, as TressFX renders them).
+    pub guides_only: bool,
+}
+
+/// TressFX's follow strands of one hair file (a `.tfxproj` line `file.tfx N R T ...`): N
+/// copies of each guide strand, each displaced by its own fixed offset, drawn uniformly in the
+/// disc of radius R perpendicular to the guide's root segment, and spreading toward the tip:
+/// vertex k of K is displaced by offset x (1 + T k / (K - 1)) (T is TressFX's "tip separation
+/// factor"; the ponytail sample: N 4, R 0.4, T 5.0). The offsets are deterministic (seeded by
+/// the file's place in the project and the guide's index). Follow strands take the guide's
+/// root UV (the same scalp region) and radius.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FollowHairs {
+    pub per_guide: usize,
+    pub root_radius: f64,
+    pub tip_separation: f64,
+}
+
+/// At most this many follow strands per guide (TressFX's samples use 0-8).
+pub const MAX_FOLLOW_HAIRS: usize = 64;
+
+impl FollowHairs {
+    /// Appends the follow strands of `guides` (the strands of one file) to `out`.
+    pub fn generate(&self, guides: &[Strand], seed: u64, out: &mut Vec<Strand>) {
+        if self.per_guide == 0 {
+            return;
+        }
+        for (gi, g) in guides.iter().enumerate() {
+            let k = g.points.len();
+            if k < 2 {
+                continue;
+            }
+            let t = (g.points[1] - g.points[0]).normalize_or_zero();
+            if t == DVec3::ZERO {
+                continue;
+            }
+            // An orthonormal frame (a, b) across the root segment.
+            let helper = if t.x.abs() < 0.9 { DVec3::X } else { DVec3::Y };
+            let a = t.cross(helper).normalize();
+            let b = t.cross(a);
+            let mut rng = crate::generate::Rng::for_item(seed, gi as u64);
+            for _ in 0..self.per_guide {
+                let r = self.root_radius * rng.next_f64().sqrt();
+                let phi = std::f64::consts::TAU * rng.next_f64();
+                let off = a * (r * phi.cos()) + b * (r * phi.sin());
+                let points = g
+                    .points
+                    .iter()
+                    .enumerate()
+                    .map(|(j, p)| *p + off * (1.0 + self.tip_separation * j as f64 / (k - 1) as f64))
+                    .collect();
+                out.push(Strand { points, radius: g.radius, root_uv: g.root_uv });
+            }
+        }
+    }
+}
+
+/// The follow-strand settings of a `.tfxproj` hair line (`file.tfx N R T ...`); a line with
+/// only the file name has none.
+fn parse_follow(tokens: &[&str], path: &Path) -> Result<FollowHairs, GeometryError> {
+    let num = |i: usize, what: &str| -> Result<Option<f64>, GeometryError> {
+        match tokens.get(i) {
+            None => Ok(None),
+            Some(t) => match t.parse::<f64>() {
+                Ok(v) if v.is_finite() && v >= 0.0 => Ok(Some(v)),
+                _ => Err(GeometryError::format(path, format!("{}: {what} `{t}` is not a finite number >= 0", tokens[0]))),
+            },
+        }
+    };
+    let n = num(1, "follow hairs per guide")?.unwrap_or(0.0);
+    if n.fract() != 0.0 || n > MAX_FOLLOW_HAIRS as f64 {
+        return Err(GeometryError::format(path, format!("{}: follow hairs per guide {n} is not a whole number in 0..={MAX_FOLLOW_HAIRS}", tokens[0])));
+    }
+    Ok(FollowHairs {
+        per_guide: n as usize,
+        root_radius: num(2, "follow hair radius")?.unwrap_or(0.0),
+        tip_separation: num(3, "tip separation factor")?.unwrap_or(0.0),
+    })
 }
 
 /// A .tfx file as read.
@@ -244,15 +326,20 @@ pub struct TfxProject {
     /// All strands of all files, in file order, root UVs re-assigned over the merged model
     /// (files without UVs), one radius for all.
     pub model: HairModel,
-    /// The .tfx files (resolved paths) with the number of strands each contributed.
+    /// The .tfx files (resolved paths) with the number of guide strands each contributed.
     pub files: Vec<(PathBuf, usize)>,
+    /// Follow strands generated in all (0 with `TfxOptions::guides_only`).
+    pub follow_strands: usize,
 }
 
 /// Reads a TressFX 3 `.tfxproj` text project: every line whose first token ends in `.tfx` names
-/// a hair file relative to the project's folder (`#` starts a comment; other settings such as
-/// simulation, collision spheres and colours are ignored). The files are merged; root UVs of
-/// files without their own are assigned by the spherical projection over the whole model, so
-/// all parts share one head centre. The radius follows `opts` over the merged bounds.
+/// a hair file relative to the project's folder, followed by its follow strands per guide,
+/// their root radius and tip separation factor ([`FollowHairs`]; `#` starts a comment; other
+/// settings such as simulation, collision spheres and colours are ignored). The files are
+/// merged, each file's guides followed by their follow strands (unless `opts.guides_only`);
+/// root UVs of files without their own are assigned by the spherical projection over the
+/// whole model (guides and follows), so all parts share one head centre. The radius follows
+/// `opts` over the merged bounds.
 pub fn read_tfxproj(
     path: impl AsRef<Path>,
     opts: &TfxOptions,
@@ -264,6 +351,7 @@ pub fn read_tfxproj(
     let mut model = HairModel::default();
     let mut any_without_uv = false;
     let mut from_file_uv = Vec::new();
+    let mut follow_strands = 0usize;
     for line in text.lines() {
         let line = line.split('#').next().unwrap_or("").trim();
         let Some(first) = line.split_whitespace().next() else {
@@ -273,11 +361,20 @@ pub fn read_tfxproj(
             continue;
         }
         let p = dir.join(first);
-        let f = read_tfx_file(&p, &TfxOptions { radius: Some(1.0) })?;
+        let tokens: Vec<&str> = line.split_whitespace().collect();
+        let follow = parse_follow(&tokens, path)?;
+        let f = read_tfx_file(&p, &TfxOptions { radius: Some(1.0), guides_only: true })?;
+        let mut strands = f.model.strands;
+        let guides = strands.len();
+        if !opts.guides_only {
+            let g = strands.clone();
+            follow.generate(&g, 0x7f5_0000 + files.len() as u64, &mut strands);
+            follow_strands += strands.len() - guides;
+        }
         any_without_uv |= !f.has_strand_uv;
-        from_file_uv.extend(std::iter::repeat_n(f.has_strand_uv, f.model.strands.len()));
-        files.push((p, f.model.strands.len()));
-        model.strands.extend(f.model.strands);
+        from_file_uv.extend(std::iter::repeat_n(f.has_strand_uv, strands.len()));
+        files.push((p, guides));
+        model.strands.extend(strands);
     }
     if files.is_empty() {
         return Err(GeometryError::format(
@@ -295,5 +392,5 @@ pub fn read_tfxproj(
     }
     apply_radius(&mut model, opts.radius)
         .map_err(|e| GeometryError::format(path, e.to_string()))?;
-    Ok(TfxProject { model, files })
+    Ok(TfxProject { model, files, follow_strands })
 }

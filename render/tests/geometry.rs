@@ -405,16 +405,36 @@ fn ponytail_tfx_loads_with_its_real_strand_counts() {
         &TfxOptions::default(),
     )
     .unwrap();
-    assert_eq!(proj.model.strands.len(), 4933);
+    // Guides plus the follow strands each line declares (`front_top.tfx 4 0.4 5.0 ...`):
+    // 4 per guide, as TressFX renders the project.
+    assert_eq!(proj.model.strands.len(), 5 * 4933);
+    assert_eq!(proj.follow_strands, 4 * 4933);
     let counts: Vec<usize> = proj.files.iter().map(|(_, n)| *n).collect();
     assert_eq!(counts, vec![876, 3066, 517, 474]);
+    // Each follow strand of the first guide starts within 0.4 of its root, across the root
+    // segment, and spreads to at most 0.4 x (1 + 5) at the tip.
+    let g = &proj.model.strands[0];
+    let t0 = (g.points[1] - g.points[0]).normalize();
+    for f in &proj.model.strands[876..880] {
+        let d0 = f.points[0] - g.points[0];
+        assert!(d0.length() <= 0.4 + 1e-9 && d0.dot(t0).abs() < 1e-9, "{d0:?}");
+        let dt = *f.points.last().unwrap() - *g.points.last().unwrap();
+        assert!((dt.length() - 6.0 * d0.length()).abs() < 1e-6, "{} {}", dt.length(), d0.length());
+        assert_eq!(f.points.len(), g.points.len());
+    }
+    let guides = read_tfxproj(
+        data("tressfx_ponytail/ponytail.tfxproj"),
+        &TfxOptions { guides_only: true, ..Default::default() },
+    )
+    .unwrap();
+    assert_eq!((guides.model.strands.len(), guides.follow_strands), (4933, 0));
     // One radius for the merged model, from the default fraction of its diagonal.
     let r = proj.model.strands[0].radius;
     assert!(proj.model.strands.iter().all(|s| s.radius == r) && r > 0.005 && r < 0.05);
     // An explicit radius is applied.
     let m = read_tfx_file(
         data("tressfx_ponytail/tail.tfx"),
-        &TfxOptions { radius: Some(0.03) },
+        &TfxOptions { radius: Some(0.03), ..Default::default() },
     )
     .unwrap();
     assert!(m.model.strands.iter().all(|s| s.radius == 0.03));
@@ -449,7 +469,7 @@ fn tfx_v4_bytes() -> Vec<u8> {
 #[test]
 fn tfx_version_4_with_float4_points_and_strand_uvs() {
     let b = tfx_v4_bytes();
-    let f = parse_tfx(&b, Path::new("v4.tfx"), &TfxOptions { radius: Some(0.1) }).unwrap();
+    let f = parse_tfx(&b, Path::new("v4.tfx"), &TfxOptions { radius: Some(0.1), ..Default::default() }).unwrap();
     assert_eq!(f.version, 4.0);
     assert!(f.has_strand_uv);
     assert_eq!(f.model.strands.len(), 3);
@@ -495,6 +515,12 @@ fn bad_tfx_files_give_errors_not_panics() {
     let dir = tmp_dir("tfxproj");
     std::fs::write(dir.join("empty.tfxproj"), "version 3.0\n# nothing\n").unwrap();
     assert!(read_tfxproj(dir.join("empty.tfxproj"), &o).is_err());
+    std::fs::write(dir.join("badfollow.tfxproj"), "back.tfx 2.5 0.4 5.0\n").unwrap();
+    std::fs::copy(data("tressfx_ponytail/back.tfx"), dir.join("back.tfx")).unwrap();
+    let e = read_tfxproj(dir.join("badfollow.tfxproj"), &o).unwrap_err().to_string();
+    assert!(e.contains("follow hairs per guide"), "{e}");
+    std::fs::write(dir.join("badfollow.tfxproj"), "back.tfx 2 NaN 5.0\n").unwrap();
+    assert!(read_tfxproj(dir.join("badfollow.tfxproj"), &o).is_err());
     std::fs::write(dir.join("missing.tfxproj"), "gone.tfx 4 0.4\n").unwrap();
     assert!(read_tfxproj(dir.join("missing.tfxproj"), &o)
         .unwrap_err()
