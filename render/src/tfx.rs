@@ -73,9 +73,6 @@ pub struct TfxOptions {
     /// Fibre radius in file units; None = `DEFAULT_RADIUS_FRACTION` x the diagonal of the
     /// points' bounding box.
     pub radius: Option<f64>,
-    /// Projects only: read the guide strands alone, without the follow strands the project
-    /// declares (default false: guides and follow strands, as TressFX renders them).
-    pub guides_only: bool,
 }
 
 /// TressFX's follow strands of one hair file (a `.tfxproj` line `file.tfx N R T ...`): N
@@ -328,7 +325,7 @@ pub struct TfxProject {
     pub model: HairModel,
     /// The .tfx files (resolved paths) with the number of guide strands each contributed.
     pub files: Vec<(PathBuf, usize)>,
-    /// Follow strands generated in all (0 with `TfxOptions::guides_only`).
+    /// Follow strands generated in all (0 from [`read_tfxproj_guides`]).
     pub follow_strands: usize,
 }
 
@@ -336,7 +333,8 @@ pub struct TfxProject {
 /// a hair file relative to the project's folder, followed by its follow strands per guide,
 /// their root radius and tip separation factor ([`FollowHairs`]; `#` starts a comment; other
 /// settings such as simulation, collision spheres and colours are ignored). The files are
-/// merged, each file's guides followed by their follow strands (unless `opts.guides_only`);
+/// merged, each file's guides followed by their follow strands ([`read_tfxproj_guides`]: the
+/// guides alone);
 /// root UVs of files without their own are assigned by the spherical projection over the
 /// whole model (guides and follows), so all parts share one head centre. The radius follows
 /// `opts` over the merged bounds.
@@ -344,7 +342,18 @@ pub fn read_tfxproj(
     path: impl AsRef<Path>,
     opts: &TfxOptions,
 ) -> Result<TfxProject, GeometryError> {
-    let path = path.as_ref();
+    read_project(path.as_ref(), opts, true)
+}
+
+/// [`read_tfxproj`] without the follow strands: the guide strands of the project's files.
+pub fn read_tfxproj_guides(
+    path: impl AsRef<Path>,
+    opts: &TfxOptions,
+) -> Result<TfxProject, GeometryError> {
+    read_project(path.as_ref(), opts, false)
+}
+
+fn read_project(path: &Path, opts: &TfxOptions, with_follow: bool) -> Result<TfxProject, GeometryError> {
     let text = std::fs::read_to_string(path).map_err(|e| GeometryError::io(path, e))?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut files = Vec::new();
@@ -363,10 +372,10 @@ pub fn read_tfxproj(
         let p = dir.join(first);
         let tokens: Vec<&str> = line.split_whitespace().collect();
         let follow = parse_follow(&tokens, path)?;
-        let f = read_tfx_file(&p, &TfxOptions { radius: Some(1.0), guides_only: true })?;
+        let f = read_tfx_file(&p, &TfxOptions { radius: Some(1.0) })?;
         let mut strands = f.model.strands;
         let guides = strands.len();
-        if !opts.guides_only {
+        if with_follow {
             let g = strands.clone();
             follow.generate(&g, 0x7f5_0000 + files.len() as u64, &mut strands);
             follow_strands += strands.len() - guides;

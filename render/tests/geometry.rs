@@ -12,7 +12,7 @@ use melanin_render::strand_melanin::{
     jittered, strand_jitter, Curve, RegionMelanin, StrandMelanin,
 };
 use melanin_render::strands::{spherical_uv, HairModel, Strand, Transform};
-use melanin_render::tfx::{parse_tfx, read_tfx, read_tfx_file, read_tfxproj, TfxOptions};
+use melanin_render::tfx::{parse_tfx, read_tfx, read_tfx_file, read_tfxproj, read_tfxproj_guides, TfxOptions};
 use std::path::{Path, PathBuf};
 
 fn data(rel: &str) -> PathBuf {
@@ -422,9 +422,9 @@ fn ponytail_tfx_loads_with_its_real_strand_counts() {
         assert!((dt.length() - 6.0 * d0.length()).abs() < 1e-6, "{} {}", dt.length(), d0.length());
         assert_eq!(f.points.len(), g.points.len());
     }
-    let guides = read_tfxproj(
+    let guides = read_tfxproj_guides(
         data("tressfx_ponytail/ponytail.tfxproj"),
-        &TfxOptions { guides_only: true, ..Default::default() },
+        &TfxOptions::default(),
     )
     .unwrap();
     assert_eq!((guides.model.strands.len(), guides.follow_strands), (4933, 0));
@@ -434,7 +434,7 @@ fn ponytail_tfx_loads_with_its_real_strand_counts() {
     // An explicit radius is applied.
     let m = read_tfx_file(
         data("tressfx_ponytail/tail.tfx"),
-        &TfxOptions { radius: Some(0.03), ..Default::default() },
+        &TfxOptions { radius: Some(0.03) },
     )
     .unwrap();
     assert!(m.model.strands.iter().all(|s| s.radius == 0.03));
@@ -469,7 +469,7 @@ fn tfx_v4_bytes() -> Vec<u8> {
 #[test]
 fn tfx_version_4_with_float4_points_and_strand_uvs() {
     let b = tfx_v4_bytes();
-    let f = parse_tfx(&b, Path::new("v4.tfx"), &TfxOptions { radius: Some(0.1), ..Default::default() }).unwrap();
+    let f = parse_tfx(&b, Path::new("v4.tfx"), &TfxOptions { radius: Some(0.1) }).unwrap();
     assert_eq!(f.version, 4.0);
     assert!(f.has_strand_uv);
     assert_eq!(f.model.strands.len(), 3);
