@@ -12,9 +12,12 @@
 //!    card, whichever is brighter, sits below clipping), a grey card painted where no hair is,
 //!    Poisson-Gaussian sensor noise, then the file format's quantisation, written to disk and
 //!    read back through `Photo::open` like any user photo;
-//! 3. writes the fit spec a user would write: rectangles (swatches) or a painted mask (head)
-//!    from the AOVs, root and tip points where the AOV's t is 0 and 1, the light (given or
-//!    "auto") and the exposure (given, the card, or "auto");
+//! 3. writes the fit spec a user would write: rectangles (one-region swatches) or painted
+//!    masks (two regions, the head) from the AOVs, on swatches inside the hair's bounding box
+//!    inset by 12% / 5% (off the sparse outer edge), root and tip points where the AOV's t is
+//!    0 and 1, the light (given or "auto"), the exposure (given, the card, or "auto"), the
+//!    ambient level where the case gives it, and `model.ambient_behind` for the swatches (they
+//!    hang free in the environment, which lights them through the hair from behind too);
 //! 4. fits with `run_fit` and the render crate's physics ([`RenderPhysics`]);
 //! 5. compares with the truth ([`Tolerance`]) and, in the full suite, re-renders the scene with
 //!    the fitted melanin through the same strand renderer to give the Delta E00 a user would
@@ -728,8 +731,9 @@ fn centroid(out: &RenderOutput, r: usize, lo: f64, hi: f64) -> Option<[f64; 2]> 
     (n > 0).then(|| [sx / n as f64, sy / n as f64])
 }
 
-/// The fit spec regions a user would draw, from the AOVs: rectangles inside each region's hair
-/// on a swatch, a painted mask (eroded by a pixel) on the head.
+/// The fit spec regions a user would draw, from the AOVs: on a one-region swatch a rectangle
+/// inside its hair, on a two-region swatch painted masks (eroded by a pixel) inside the inset
+/// rectangle of all the hair, on the head a painted mask.
 fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value>, String> {
     let w = out.image.width as usize;
     let h = out.image.height as usize;
