@@ -19,6 +19,7 @@
 //!   "white_balance": [r, g, b],
 //!   "light": {"direction": [x, y, z], "source": "given" | "flash" | "fitted"},
 //!   "ambient": a, "ambient_fit": {"source": "given" | "fitted", "log_std": s}, "depth": D,
+//!   "specular": k,
 //!   "loss": L, "iterations": N, "seconds": S,
 //!   "quality": {"delta_e00_mean": m, "delta_e00_p95": p},
 //!   "warnings": ["...", ...]
@@ -26,7 +27,6 @@
 //! ```
 use crate::compare::Quality;
 use crate::fit::FitState;
-use crate::photo::tmp_path;
 use melanin_render::absorption::{sigma_a_rho, to_blender, to_pbrt, Melanin};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -123,6 +123,8 @@ pub struct FitJson {
     pub ambient: f64,
     pub ambient_fit: AmbientJson,
     pub depth: f64,
+    /// The R-lobe scale (fitted, or the spec's `model.specular`).
+    pub specular: f64,
     pub loss: f64,
     pub iterations: u64,
     pub seconds: f64,
@@ -198,6 +200,7 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
         ambient: r6(state.physical.ambient),
         ambient_fit: AmbientJson { source: state.ambient_source, log_std: r6(state.ambient_log_std) },
         depth: r6(state.mean_light_depth),
+        specular: r6(state.physical.specular),
         loss: r6(state.loss),
         iterations: state.iterations,
         seconds: r6(state.seconds),
@@ -206,21 +209,16 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
     }
 }
 
-/// Writes the JSON atomically (NAME.tmp, then rename).
+/// Writes the JSON atomically (a temporary file beside it, then rename).
 pub fn write_json(doc: &FitJson, path: &std::path::Path) -> Result<(), String> {
     write_json_atomic(path, doc)
 }
 
-/// Writes any serialisable value as pretty JSON, atomically (NAME.tmp beside it, then rename):
+/// Writes any serialisable value as pretty JSON, atomically (a temporary file beside it, then rename):
 /// the fit result, the regression and bench reports, the suite's scenes and specs.
 pub fn write_json_atomic(path: &std::path::Path, v: &impl Serialize) -> Result<(), String> {
     let text = serde_json::to_string_pretty(v).map_err(|e| format!("cannot encode {}: {e}", path.display()))? + "\n";
-    let tmp = tmp_path(path);
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
-    })
+    melanin_render::atomic_file::write_bytes(path, text.as_bytes()).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 #[cfg(test)]

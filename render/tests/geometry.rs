@@ -12,7 +12,7 @@ use melanin_render::strand_melanin::{
     jittered, strand_jitter, Curve, RegionMelanin, StrandMelanin,
 };
 use melanin_render::strands::{spherical_uv, HairModel, Strand, Transform};
-use melanin_render::tfx::{parse_tfx, read_tfx, read_tfx_file, read_tfxproj, TfxOptions};
+use melanin_render::tfx::{parse_tfx, read_tfx, read_tfx_file, read_tfxproj, read_tfxproj_guides, TfxOptions};
 use std::path::{Path, PathBuf};
 
 fn data(rel: &str) -> PathBuf {
@@ -209,7 +209,7 @@ fn hair_write_read_round_trip() {
     let m = f32_exact_model();
     write_hair(&path, &m).unwrap();
     assert!(
-        !dir.join("model.hair.tmp").exists(),
+        std::fs::read_dir(&dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp")),
         "the temporary file must be renamed away"
     );
     let back = read_hair_file(&path).unwrap();
@@ -405,9 +405,29 @@ fn ponytail_tfx_loads_with_its_real_strand_counts() {
         &TfxOptions::default(),
     )
     .unwrap();
-    assert_eq!(proj.model.strands.len(), 4933);
+    // Guides plus the follow strands each line declares (`front_top.tfx 4 0.4 5.0 ...`):
+    // 4 per guide, as TressFX renders the project.
+    assert_eq!(proj.model.strands.len(), 5 * 4933);
+    assert_eq!(proj.follow_strands, 4 * 4933);
     let counts: Vec<usize> = proj.files.iter().map(|(_, n)| *n).collect();
     assert_eq!(counts, vec![876, 3066, 517, 474]);
+    // Each follow strand of the first guide starts within 0.4 of its root, across the root
+    // segment, and spreads to at most 0.4 x (1 + 5) at the tip.
+    let g = &proj.model.strands[0];
+    let t0 = (g.points[1] - g.points[0]).normalize();
+    for f in &proj.model.strands[876..880] {
+        let d0 = f.points[0] - g.points[0];
+        assert!(d0.length() <= 0.4 + 1e-9 && d0.dot(t0).abs() < 1e-9, "{d0:?}");
+        let dt = *f.points.last().unwrap() - *g.points.last().unwrap();
+        assert!((dt.length() - 6.0 * d0.length()).abs() < 1e-6, "{} {}", dt.length(), d0.length());
+        assert_eq!(f.points.len(), g.points.len());
+    }
+    let guides = read_tfxproj_guides(
+        data("tressfx_ponytail/ponytail.tfxproj"),
+        &TfxOptions::default(),
+    )
+    .unwrap();
+    assert_eq!((guides.model.strands.len(), guides.follow_strands), (4933, 0));
     // One radius for the merged model, from the default fraction of its diagonal.
     let r = proj.model.strands[0].radius;
     assert!(proj.model.strands.iter().all(|s| s.radius == r) && r > 0.005 && r < 0.05);
@@ -495,6 +515,12 @@ fn bad_tfx_files_give_errors_not_panics() {
     let dir = tmp_dir("tfxproj");
     std::fs::write(dir.join("empty.tfxproj"), "version 3.0\n# nothing\n").unwrap();
     assert!(read_tfxproj(dir.join("empty.tfxproj"), &o).is_err());
+    std::fs::write(dir.join("badfollow.tfxproj"), "back.tfx 2.5 0.4 5.0\n").unwrap();
+    std::fs::copy(data("tressfx_ponytail/back.tfx"), dir.join("back.tfx")).unwrap();
+    let e = read_tfxproj(dir.join("badfollow.tfxproj"), &o).unwrap_err().to_string();
+    assert!(e.contains("follow hairs per guide"), "{e}");
+    std::fs::write(dir.join("badfollow.tfxproj"), "back.tfx 2 NaN 5.0\n").unwrap();
+    assert!(read_tfxproj(dir.join("badfollow.tfxproj"), &o).is_err());
     std::fs::write(dir.join("missing.tfxproj"), "gone.tfx 4 0.4\n").unwrap();
     assert!(read_tfxproj(dir.join("missing.tfxproj"), &o)
         .unwrap_err()
