@@ -10,7 +10,8 @@
 //!   the planar region it sweeps, clipped to the hair's bounding box (shadows fall only on
 //!   hair), projected and tested against the image rectangle (whole segments, not only their
 //!   points: a long segment can cross the image between two points outside it). Exact: a culled
-//!   strand changes no pixel. Where it would not be exact the planner keeps every strand
+//!   strand changes no pixel beyond rounding (the culled BVH orders its floating-point work
+//!   differently; tests allow 1e-9 of the peak). Where it would not be exact the planner keeps every strand
 //!   ([`Cull::Safe`]): path tracing (light scatters off every strand); fibre counts from density
 //!   grids (the ambient's default, `ambient_count` "grid", and the lights' with `fibre_count`
 //!   "grid"): the grids are laid out over the bounds of all the hair built, so culling moves
@@ -359,9 +360,9 @@ impl RenderPlan {
 ///
 /// * [`AMBIENT_DIR_COST`] a, one ambient direction read from the density grids: the ambient
 ///   row of a one-light scene with k = 16 directions saves s = k a / (1 + k a), so
-///   a = s / (k (1 - s)). Measured s = 47-50% CPU on the three swatches in three runs (one
-///   outlier of 31%): a = 0.056-0.063. A direction counted exactly ([`FibreCount::Rays`])
-///   costs about 1.
+///   a = s / (k (1 - s)). Measured s = 44-51% CPU on the three swatches in four quick runs
+///   (one outlier of 31%): a = 0.050-0.066, median 0.058; the full-size bench 0.031-0.054. A
+///   direction counted exactly ([`FibreCount::Rays`]) costs about 1.
 /// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light work (its root
 ///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe's 16-point
 ///   h-average, most of its cost), evaluated only where the light crosses no fibre (the
