@@ -234,9 +234,9 @@ impl Culling {
 
 /// Share of a render's wall time that scales with the number of strands built (strand
 /// preparation, BVH build, part of the traversal): `melanin bench --quick` measured CPU savings
-/// of 10%, -9% and 8% for 47% of the strands culled on the head zoom in three session-3 runs
-/// (0.21, -0.19, 0.17; session 2: 0.19), so this is known to +-0.05 at best; re-measure with
-/// the bench (the cull row's note prints the implied value).
+/// of 10%, -9%, 8% and 8% for 47% of the strands culled on the head zoom in four session-3 runs
+/// (0.21, -0.19, 0.17, 0.17; the full-size bench 12%: 0.26; session 2: 0.19), so this is known
+/// to +-0.05 at best; re-measure with the bench (the cull row's note prints the implied value).
 pub const CULL_COST_SHARE: f64 = 0.21;
 
 /// A render plan.
