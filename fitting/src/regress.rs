@@ -12,9 +12,12 @@
 //!    card, whichever is brighter, sits below clipping), a grey card painted where no hair is,
 //!    Poisson-Gaussian sensor noise, then the file format's quantisation, written to disk and
 //!    read back through `Photo::open` like any user photo;
-//! 3. writes the fit spec a user would write: rectangles (swatches) or a painted mask (head)
-//!    from the AOVs, root and tip points where the AOV's t is 0 and 1, the light (given or
-//!    "auto") and the exposure (given, the card, or "auto");
+//! 3. writes the fit spec a user would write: rectangles (one-region swatches) or painted
+//!    masks (two regions, the head) from the AOVs, on swatches inside the hair's bounding box
+//!    inset by 12% / 5% (off the sparse outer edge), root and tip points where the AOV's t is
+//!    0 and 1, the light (given or "auto"), the exposure (given, the card, or "auto"), the
+//!    ambient level where the case gives it, and `model.ambient_behind` for the swatches (they
+//!    hang free in the environment, which lights them through the hair from behind too);
 //! 4. fits with `run_fit` and the render crate's physics ([`RenderPhysics`]);
 //! 5. compares with the truth ([`Tolerance`]) and, in the full suite, re-renders the scene with
 //!    the fitted melanin through the same strand renderer to give the Delta E00 a user would
@@ -256,11 +259,14 @@ pub fn cases(suite: Suite) -> Vec<Case> {
                 f,
             )
         },
+        // Knots every 0.2 in t: a user choosing knots for hair whose colour visibly steps
+        // within a fifth of its length needs a spacing no wider than the step (4 knots, every
+        // 0.33, cannot follow it: the fit then put a black knot at t 0.67; docs/fit.md "Limits").
         Case {
-            knots: 4,
+            knots: 6,
             ..base(
                 "grey_roots",
-                "grey roots: rho 0.02 to t 0.25, brown from t 0.45, 4 knots",
+                "grey roots: rho 0.02 to t 0.25, brown from t 0.45, 6 knots",
                 vec![region(
                     "hair",
                     lin(&[(0.0, 0.02), (0.25, 0.02), (0.45, 0.20), (1.0, 0.20)]),
@@ -701,13 +707,14 @@ fn write_photo(case: &Case, out: &RenderOutput, plan: &PhotoPlan, path: &Path) -
     match case.format {
         Format::Png => crate::photo::save_atomic(path, &img, image::ImageFormat::Png),
         Format::Exr => crate::photo::save_atomic(path, &img, image::ImageFormat::OpenExr),
-        Format::Jpeg(q) => {
-            let f = std::fs::File::create(path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        Format::Jpeg(q) => melanin_render::atomic_file::replace_with(path, |tmp| {
+            let f = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
             let mut wr = std::io::BufWriter::new(f);
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut wr, q)
                 .encode_image(&img)
-                .map_err(|e| format!("cannot encode {}: {e}", path.display()))
-        }
+                .map_err(|e| e.to_string())?;
+            std::io::Write::flush(&mut wr).map_err(|e| e.to_string())
+        }),
     }
 }
 
@@ -725,13 +732,36 @@ fn centroid(out: &RenderOutput, r: usize, lo: f64, hi: f64) -> Option<[f64; 2]> 
     (n > 0).then(|| [sx / n as f64, sy / n as f64])
 }
 
-/// The fit spec regions a user would draw, from the AOVs: rectangles inside each region's hair
-/// on a swatch, a painted mask (eroded by a pixel) on the head.
+/// The fit spec regions a user would draw, from the AOVs: on a one-region swatch a rectangle
+/// inside its hair, on a two-region swatch painted masks (eroded by a pixel) inside the inset
+/// rectangle of all the hair, on the head a painted mask.
 fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value>, String> {
     let w = out.image.width as usize;
     let h = out.image.height as usize;
     let mut regions = Vec::new();
     let mut mask_img: Option<image::RgbImage> = None;
+    // The crop a user draws on a swatch: the hair's bounding box inset by 12% of its width and
+    // 5% of its height, which keeps the sparse outer edge (fewer fibres behind, hence less
+    // shadowed than the dense interior the occlusion law describes; docs/fit.md "Limits") out.
+    // One region: that rectangle of its own hair. Several: the painted masks inside the
+    // rectangle of all the hair (the swatch's outer edge is the same for every region).
+    let inset_box = |sel: &dyn Fn(usize) -> bool| -> Option<[usize; 4]> {
+        let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+        for i in (0..w * h).filter(|&i| sel(i)) {
+            let (x, y) = (i % w, i / w);
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        if x1 <= x0 || y1 <= y0 {
+            return None;
+        }
+        let (bw, bh) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
+        let (mx, my) = ((0.12 * bw).round() as usize, (0.05 * bh).round() as usize);
+        Some([x0 + mx, y0 + my, x1 + 1 - x0 - 2 * mx, y1 + 1 - y0 - 2 * my])
+    };
+    let all_hair = inset_box(&|i: usize| out.region[i].is_some() && out.coverage[i] >= 0.5);
     for (r, reg) in case.regions.iter().enumerate() {
         let root = centroid(out, r, 0.0, 0.06).ok_or(format!("region {}: no root pixels", reg.name))?;
         let tip = centroid(out, r, 0.94, 1.0).ok_or(format!("region {}: no tip pixels", reg.name))?;
@@ -742,25 +772,18 @@ fn spec_regions(case: &Case, out: &RenderOutput, dir: &Path) -> Result<Vec<Value
         // bounding box (two_regions: half of the left box was right-region hair).
         match case.hair {
             Hair::Swatch { .. } if case.regions.len() == 1 => {
-                let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
-                for i in (0..w * h).filter(|&i| sel(i)) {
-                    let (x, y) = (i % w, i / w);
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-                if x1 <= x0 || y1 <= y0 {
-                    return Err(format!("region {}: no pixels", reg.name));
-                }
-                let (bw, bh) = ((x1 - x0 + 1) as f64, (y1 - y0 + 1) as f64);
-                let (mx, my) = ((0.12 * bw).round() as usize, (0.05 * bh).round() as usize);
-                v["rects"] = json!([[x0 + mx, y0 + my, x1 + 1 - x0 - 2 * mx, y1 + 1 - y0 - 2 * my]]);
+                let b = inset_box(&sel).ok_or(format!("region {}: no pixels", reg.name))?;
+                v["rects"] = json!([b]);
             }
             _ => {
                 let m = mask_img.get_or_insert_with(|| image::RgbImage::new(w as u32, h as u32));
                 let colour = if r == 0 { [255u8, 0, 0] } else { [0, 0, 255] };
-                let strong = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.75;
+                // Swatches: only inside the inset rectangle of all the hair (above).
+                let in_box = |i: usize| match (&case.hair, all_hair) {
+                    (Hair::Swatch { .. }, Some([bx, by, bw, bh])) => (bx..bx + bw).contains(&(i % w)) && (by..by + bh).contains(&(i / w)),
+                    _ => true,
+                };
+                let strong = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.75 && in_box(i);
                 for y in 1..h - 1 {
                     for x in 1..w - 1 {
                         let i = y * w + x;
@@ -835,8 +858,18 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
         "regions": spec_regions(case, &out, dir)?,
         "knots": case.knots,
     });
+    let mut model = serde_json::Map::new();
     if case.ambient_known {
-        spec_json["model"] = json!({"ambient": case.ambient});
+        model.insert("ambient".into(), json!(case.ambient));
+    }
+    // The swatches hang free in a uniform environment, which also lights them through the
+    // hair from behind (docs/fit.md "Ambient"): what a user states for such a photo. The
+    // fitter then uses its calibrated count of fibres behind (spec::BEHIND_FIBRES).
+    if matches!(case.hair, Hair::Swatch { .. }) && case.ambient > 0.0 {
+        model.insert("ambient_behind".into(), json!(true));
+    }
+    if !model.is_empty() {
+        spec_json["model"] = Value::Object(model);
     }
     let spec_path = dir.join("spec.json");
     write_json_atomic(&spec_path, &spec_json)?;

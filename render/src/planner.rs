@@ -4,13 +4,24 @@
 //! Two kinds of decisions:
 //!
 //! * **Geometry** ([`frustum_keep`]): strands that can neither appear in the image nor cast a
-//!   shadow on a visible point are culled before the BVH is built, in `dual` and `single` mode
-//!   without an ambient environment (with one, any strand of a thick volume may occlude the
-//!   environment of a visible strand, and path tracing scatters light off every strand: the
-//!   planner keeps everything; see [`Cull`]). A strand point p can shadow a visible point x toward a
-//!   light l only if x = p - s l for some s >= 0, so each point is swept away from every light
-//!   (the projection of that 3-D segment is a 2-D segment, tested against the image rectangle).
-//!   Scalp regions left without strands are reported ("no pixels").
+//!   shadow on a visible point are culled before the BVH is built, in `dual` and `single` mode.
+//!   A strand segment can shadow a visible point x toward a light l only if x = q - s l for a
+//!   point q of the segment and some s >= 0, so each segment is swept away from every light:
+//!   the planar region it sweeps, clipped to the hair's bounding box (shadows fall only on
+//!   hair), projected and tested against the image rectangle (whole segments, not only their
+//!   points: a long segment can cross the image between two points outside it). Exact: a culled
+//!   strand changes no pixel beyond rounding (the culled BVH orders its floating-point work
+//!   differently; tests allow 1e-9 of the peak). Where it would not be exact the planner keeps every strand
+//!   ([`Cull::Safe`]): path tracing (light scatters off every strand); fibre counts from density
+//!   grids (the ambient's default, `ambient_count` "grid", and the lights' with `fibre_count`
+//!   "grid"): the grids are laid out over the bounds of all the hair built, so culling moves
+//!   their voxels and changes every lookup (and an environment counted through them is occluded
+//!   by any strand of a thick volume). With exact ambient counts (`ambient_count` "rays") the
+//!   ambient directions are the integrator's fixed Fibonacci set and are swept like lights: exact
+//!   again, but in a compact volume nearly every strand lies on some direction's sweep, so it
+//!   culls little (tested on a wide swatch). [`Cull::IgnoreAmbient`] is the measured, unsafe
+//!   alternative (a margin, occlusion beyond it lost). Scalp regions left without strands are
+//!   reported ("no pixels").
 //! * **Terms** ([`plan_terms`]): a probe of camera rays (one per cell of a coarse grid over the
 //!   image) meets the hair; at each hit the dual-scattering model is split into its parts per
 //!   light (direct R, TT, TRT; global multiple scattering; local backscatter) and the ambient
@@ -27,24 +38,27 @@
 //! at most 1% per channel). `melanin bench` measures every skip's real time saving and the
 //! Delta E00 it adds against a full render.
 //!
-//! What the existing renderer API can apply ([`RenderPlan::apply`]): ambient off
-//! (`RenderScene::ambient = 0`, which also skips the ambient density grids), global multiple
-//! scattering off (`DualScattering::d_f = 0`: its terms are then not evaluated, but the shadow
-//! rays still count crossings), local backscatter off (`DualScattering::d_b = 0`), and culling
-//! ([`build_planned`], which builds the scene from the culled strands). Skipping the direct TT
-//! or TRT lobe needs a lobe mask in the integrator that does not exist yet: the plan reports
-//! such a lobe as negligible ([`TermDecision::negligible`]) but keeps it.
+//! What a render applying the plan switches off ([`RenderPlan::apply`], [`Term::switch_off`]):
+//! ambient (`RenderScene::ambient = 0`, which also skips the ambient density grids), global
+//! multiple scattering (`DualScattering::d_f = 0`: its terms are then not evaluated, but the
+//! shadow rays still count crossings), local backscatter (`DualScattering::d_b = 0`), the direct
+//! TT or TRT lobe (`DualScattering::direct_lobes`: the lobe is left out of the light's direct
+//! single scattering and not computed, TRT with the residual lobe p >= 3; the dual-scattering
+//! table's averages, the global term's spread lobes, the backscatter and the ambient shading
+//! are multiple-scattering physics of fibres that scatter with every lobe and do not change),
+//! and culling ([`build_planned`], which builds the scene from the culled strands). Lobes are
+//! skipped in `dual` mode only: `single` mode shows Marschner's single scattering unsimplified
+//! and `path` mode is the reference ([`Term::applicable`]).
 //!
 //! `melanin render --plan` / `--explain` and `melanin bench` render `build_planned(.., true)`:
 //! the scene the plan describes, never a separate dry computation.
-use crate::bvh::{Bvh, FiberGeometry};
 use crate::camera::{Camera, Projection};
-use crate::dual_scattering::{DualScattering, TableResolution};
-use crate::integrator::{Mode, RenderScene, RenderSettings, StrandAbsorption};
+use crate::dual_scattering::TableResolution;
+use crate::integrator::{FibreCount, Mode, RenderScene, RenderSettings};
+use crate::sampling::fibonacci_sphere;
 use crate::light::DirectionalLight;
-use crate::marschner::{FiberAngles, Marschner};
-use crate::scene::{Overrides, SceneError, SceneFile};
-use crate::strand_melanin::StrandMelanin;
+use crate::marschner::FiberAngles;
+use crate::scene::{Overrides, SceneError, SceneFile, SceneInfo, SceneParts};
 use crate::strands::HairModel;
 use glam::DVec3;
 
@@ -92,7 +106,8 @@ impl PlanOptions {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Cull {
     Off,
-    /// Only where it is safe: `dual` or `single` mode without an ambient environment.
+    /// Only where it is exact: `dual` or `single` mode, exact fibre counts toward the lights,
+    /// and either no ambient environment or exact ambient counts (`ambient_count` "rays").
     Safe,
     /// Also with an ambient environment, keeping a margin of [`AMBIENT_MARGIN`] of the image
     /// around the view (ambient occlusion by strands beyond it is lost; `melanin bench` shows
@@ -135,9 +150,41 @@ impl Term {
             Term::Ambient => "ambient",
         }
     }
-    /// Whether [`RenderPlan::apply`] can switch it off with the renderer's current API.
-    pub fn applicable(self) -> bool {
-        !matches!(self, Term::DirectTT | Term::DirectTRT)
+    /// Whether a render in `mode` can switch it off ([`Term::switch_off`]): every term in
+    /// `dual` mode; in `single` mode the ambient only (global and backscatter are not part of
+    /// it, and its direct lobes are Marschner's unsimplified: `DualScattering::direct_lobes`
+    /// is a dual-mode switch); nothing in `path` mode (the reference is never simplified).
+    pub fn applicable(self, mode: Mode) -> bool {
+        match mode {
+            Mode::Dual => true,
+            Mode::Single => self == Term::Ambient,
+            Mode::Path => false,
+        }
+    }
+
+    /// Switches the term off in a built scene: ambient = 0 (which also skips the ambient
+    /// density grids), d_f = 0 (global multiple scattering), d_b = 0 (local backscatter), or the
+    /// direct lobe's flag in `DualScattering::direct_lobes` (TT: 1, TRT: 2).
+    pub fn switch_off(self, scene: &mut RenderScene) {
+        match self {
+            Term::Ambient => scene.ambient = [0.0; 3],
+            Term::Global => scene.shading.d_f = 0.0,
+            Term::Backscatter => scene.shading.d_b = 0.0,
+            Term::DirectTT => scene.shading.direct_lobes[1] = false,
+            Term::DirectTRT => scene.shading.direct_lobes[2] = false,
+        }
+    }
+
+    /// Whether the term is already off in the scene (or not part of `mode`).
+    pub fn is_off(self, scene: &RenderScene, mode: Mode) -> bool {
+        let single = mode == Mode::Single;
+        match self {
+            Term::Ambient => scene.ambient.iter().all(|&v| v == 0.0),
+            Term::Global => single || scene.shading.d_f == 0.0,
+            Term::Backscatter => single || scene.shading.d_b == 0.0,
+            Term::DirectTT => !scene.shading.direct_lobes[1],
+            Term::DirectTRT => !scene.shading.direct_lobes[2],
+        }
     }
 }
 
@@ -146,7 +193,7 @@ impl Term {
 pub struct TermDecision {
     pub term: Term,
     /// Skipped by the plan (and so not evaluated by the render that applies it: only terms the
-    /// renderer can switch off, [`Term::applicable`], are ever skipped).
+    /// render can switch off in its mode, [`Term::applicable`], are ever skipped).
     pub skip: bool,
     /// Within the bound on its own (share and p95), whether or not the plan skips it.
     pub negligible: bool,
@@ -186,9 +233,11 @@ impl Culling {
 }
 
 /// Share of a render's wall time that scales with the number of strands built (strand
-/// preparation, BVH build, part of the traversal): `melanin bench --quick` measured a saving of
-/// 9% for 47% of the strands culled on the head zoom (0.19); re-measure with the bench.
-pub const CULL_COST_SHARE: f64 = 0.2;
+/// preparation, BVH build, part of the traversal): `melanin bench --quick` measured CPU savings
+/// of 10%, -9%, 8% and 8% for 47% of the strands culled on the head zoom in four session-3 runs
+/// (0.21, -0.19, 0.17, 0.17; the full-size bench 12%: 0.26; session 2: 0.19), so this is known
+/// to +-0.05 at best; re-measure with the bench (the cull row's note prints the implied value).
+pub const CULL_COST_SHARE: f64 = 0.21;
 
 /// A render plan.
 #[derive(Clone, Debug, PartialEq)]
@@ -204,6 +253,9 @@ pub struct RenderPlan {
     /// time.
     pub estimated_saving: f64,
     pub notes: Vec<String>,
+    /// Share of the (probe hit, light) pairs whose light crosses no fibre: where the direct
+    /// lobes are evaluated (the cost model's f).
+    pub lit_fraction: f64,
 }
 
 impl RenderPlan {
@@ -212,19 +264,12 @@ impl RenderPlan {
         self.terms.iter().any(|d| d.term == t && d.skip)
     }
 
-    /// Applies the term skips the renderer's API allows (module doc): ambient, global,
-    /// backscatter. Returns the terms it could not apply.
-    pub fn apply(&self, scene: &mut RenderScene) -> Vec<Term> {
-        let mut not = Vec::new();
+    /// Applies the term skips ([`Term::switch_off`] for every skipped term; culling is applied
+    /// by [`build_planned`], before the BVH is built).
+    pub fn apply(&self, scene: &mut RenderScene) {
         for d in self.terms.iter().filter(|d| d.skip) {
-            match d.term {
-                Term::Ambient => scene.ambient = [0.0; 3],
-                Term::Global => scene.shading.d_f = 0.0,
-                Term::Backscatter => scene.shading.d_b = 0.0,
-                t => not.push(t),
-            }
+            d.term.switch_off(scene);
         }
-        not
     }
 
     /// The decisions in words (`--explain`): each skip or keep with its reason, the bound it
@@ -298,6 +343,7 @@ impl RenderPlan {
                 "kept": c.kept, "culled": c.culled, "empty_regions": c.empty_regions, "reason": c.reason,
             })),
             "skipped_share": self.skipped_share,
+            "lit_fraction": self.lit_fraction,
             "estimated_saving": self.estimated_saving,
             "notes": self.notes,
         })
@@ -305,24 +351,46 @@ impl RenderPlan {
 }
 
 /// Cost model of the planner's estimated savings: the work per camera hit on the hair, in units
-/// of one light's (an exact shadow ray through the BVH and the dual-scattering shading).
-/// Measured with `melanin bench --quick` (docs/regress.md says how to re-measure): switching
-/// the ambient environment off (16 directions from the density grids) saved 47-49% of the
-/// render time on the front and dark swatches, so one grid direction costs
-/// [`AMBIENT_DIR_COST`] = 0.06 of a light (a direction traced exactly, [`FibreCount::Rays`],
-/// about 1). Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved
-/// nothing measurable (-1% to -10%, within the timing noise): their parts of the shading are a
-/// few table reads, and the shadow ray that counts fibres is traced either way (an any-hit ray
-/// for d_f = 0 would change that; it does not exist yet), so their cost is 0 and the planner
-/// keeps them even where they are negligible.
-pub const AMBIENT_DIR_COST: f64 = 0.06;
+/// of one light's (the camera ray, an exact shadow ray through the BVH and the dual-scattering
+/// shading). Fitted in session 3 (after the TRRT+ residual lobe) from `melanin bench --quick
+/// --repeats 5` on process CPU time (docs/regress.md "Re-measuring"; the bench prints the
+/// constant each skip row implies in its note) and, for the lobes, from a one-thread
+/// measurement (`cargo test --release -p melanin-render --test lobe_mask -- --ignored
+/// --nocapture`, `lobe_costs_for_the_planner`):
+///
+/// * [`AMBIENT_DIR_COST`] a, one ambient direction read from the density grids: the ambient
+///   row of a one-light scene with k = 16 directions saves s = k a / (1 + k a), so
+///   a = s / (k (1 - s)). Measured s = 44-51% CPU on the three swatches in four quick runs
+///   (one outlier of 31%): a = 0.050-0.066, median 0.058; the full-size bench 0.031-0.054. A
+///   direction counted exactly ([`FibreCount::Rays`]) costs about 1.
+/// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light work (its root
+///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe's 16-point
+///   h-average, most of its cost), evaluated only where the light crosses no fibre (the
+///   probe's lit fraction f), so a one-light scene saves s = c f / (1 + k a) and
+///   c = s (1 + k a) / f. TRT: 0.19-0.27 on one thread, per hit (the model's unit); the full-size
+///   bench (192 px, 16 spp) implies 0.23 on the dark studio (0.6 on two scenes whose baseline
+///   was slow: their rows that remove no work also "saved" 8-11%), the quick bench 0.15 (median
+///   of nine rows: its fixed set-up dilutes the per-hit share): 0.25. TT: below the benches'
+///   resolution (implied -0.08 to 0.25) and -0.11 to 0.02 on one thread (one root of a cubic):
+///   0.02.
+/// * Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved nothing
+///   measurable (-3% to 6% CPU, within the noise): their parts of the shading are a few table
+///   reads, and the shadow ray that counts fibres is traced either way (an any-hit ray for
+///   d_f = 0 would change that; it does not exist yet), so their cost is 0 and the planner
+///   keeps them even where they are negligible.
+///
+/// The model leaves out the fixed set-up (strands, BVH, table, grids), so it overstates the
+/// saving of small renders a little. A cheaper residual lobe (a tabulated h-average) would
+/// lower TRT_COST: re-measure after such a change.
+pub const AMBIENT_DIR_COST: f64 = 0.058;
+pub const TT_COST: f64 = 0.02;
+pub const TRT_COST: f64 = 0.25;
 pub const GLOBAL_COST: f64 = 0.0;
 pub const BACKSCATTER_COST: f64 = 0.0;
 
 /// Estimated saving of skipping `term`, as a fraction of the render's wall time (cost model
-/// above).
-pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettings) -> f64 {
-    use crate::integrator::FibreCount;
+/// above); `lit_fraction` is the share of (camera hit, light) pairs whose light crosses no fibre.
+pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettings, lit_fraction: f64) -> f64 {
     let lights = scene.lights.len() as f64;
     let has_ambient = scene.ambient.iter().any(|&v| v > 0.0);
     let per_dir = if settings.ambient_count == FibreCount::Rays { 1.0 } else { AMBIENT_DIR_COST };
@@ -331,11 +399,13 @@ pub fn estimated_saving(term: Term, scene: &RenderScene, settings: &RenderSettin
     if total <= 0.0 {
         return 0.0;
     }
+    let lit = lit_fraction.clamp(0.0, 1.0);
     let part = match term {
         Term::Ambient => ambient,
         Term::Global => lights * GLOBAL_COST,
         Term::Backscatter => lights * BACKSCATTER_COST,
-        Term::DirectTT | Term::DirectTRT => 0.0,
+        Term::DirectTT => lights * lit * TT_COST,
+        Term::DirectTRT => lights * lit * TRT_COST,
     };
     part / total
 }
@@ -388,28 +458,80 @@ fn project_segment(cam: &Camera, p: DVec3, q: DVec3) -> Option<((f64, f64), (f64
     }
 }
 
-/// Distance from p (inside the box) along the unit direction d to the box's boundary.
-fn exit_distance(p: DVec3, d: DVec3, lo: DVec3, hi: DVec3) -> f64 {
-    let mut s = f64::INFINITY;
-    for a in 0..3 {
-        if d[a] > 0.0 {
-            s = s.min((hi[a] - p[a]) / d[a]);
-        } else if d[a] < 0.0 {
-            s = s.min((lo[a] - p[a]) / d[a]);
+/// Keeps the part of the convex planar polygon `poly` where n . x >= c (Sutherland-Hodgman).
+fn clip_half_space(poly: &[DVec3], n: DVec3, c: f64) -> Vec<DVec3> {
+    let mut out = Vec::with_capacity(poly.len() + 2);
+    for (k, &p) in poly.iter().enumerate() {
+        let q = poly[(k + 1) % poly.len()];
+        let (dp, dq) = (n.dot(p) - c, n.dot(q) - c);
+        if dp >= 0.0 {
+            out.push(p);
+        }
+        if (dp >= 0.0) != (dq >= 0.0) {
+            out.push(p + (q - p) * (dp / (dp - dq)));
         }
     }
-    s.max(0.0)
+    out
 }
 
-/// Strands to keep (module doc): a point in the image (plus `margin_px`), or whose sweep away
-/// from a light crosses the image while it stays inside the model's bounding box (a shadow can
-/// only fall on hair, and all hair is in the box). `margin_px` should be 0 without
-/// an ambient environment; the radius of a fibre in pixels is added in any case.
+/// Whether the convex 3-D polygon `poly` (planar), seen by the camera, meets the image expanded
+/// by `m` pixels. A perspective camera sees only the part in front of it (clipped first).
+fn polygon_meets_image(cam: &Camera, poly: &[DVec3], m: f64) -> bool {
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let poly = match cam.projection {
+        Projection::Orthographic { .. } => poly.to_vec(),
+        Projection::Perspective { .. } => {
+            // depth(x) = -(x - position) . back > eps
+            let scale = poly.iter().map(|&x| (x - cam.position).length()).fold(1.0, f64::max);
+            clip_half_space(poly, -cam.back, 1e-9 * scale - cam.position.dot(cam.back))
+        }
+    };
+    if poly.is_empty() {
+        return false;
+    }
+    let mut q = Vec::with_capacity(poly.len());
+    for &x in &poly {
+        match cam.project(x) {
+            Some(p) => q.push(p),
+            None => return true, // cannot decide: keep
+        }
+    }
+    if q.iter().any(|&p| in_rect(p, w, h, m)) {
+        return true;
+    }
+    if q.len() == 1 {
+        return false;
+    }
+    for k in 0..q.len() {
+        if segment_meets_rect(q[k], q[(k + 1) % q.len()], w, h, m) {
+            return true;
+        }
+    }
+    // No vertex inside and no edge crossing: they meet only if the image lies inside the
+    // polygon (test its centre against every edge, either orientation).
+    let c = (0.5 * w, 0.5 * h);
+    let side = |k: usize| {
+        let (a, b) = (q[k], q[(k + 1) % q.len()]);
+        (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0)
+    };
+    let sides: Vec<f64> = (0..q.len()).map(side).collect();
+    sides.iter().all(|&v| v > 0.0) || sides.iter().all(|&v| v < 0.0)
+}
+
+/// Strands to keep (module doc): a segment in the image (plus `margin_px`), or a segment whose
+/// sweep away from a light (the planar region {q + s w : q on the segment, s >= 0} clipped to
+/// the model's bounding box, since a shadow can only fall on hair and all hair is in the box)
+/// meets the image. Whole segments, not only their end points, are tested: a long segment can
+/// cross the image, or sweep across it, between two points that are outside. `margin_px`
+/// should be 0 without an ambient environment; the radius of a fibre in pixels is added in any
+/// case. `lights` are directions toward which visible points query the geometry (the lights,
+/// and the ambient directions when their fibres are counted exactly).
 pub fn frustum_keep(model: &HairModel, cam: &Camera, lights: &[DirectionalLight], margin_px: f64) -> Vec<bool> {
     use rayon::prelude::*;
     let (lo, hi) = model.bounds();
     let rmax = model.strands.iter().map(|s| s.radius).fold(0.0, f64::max);
     let (lo, hi) = (lo - DVec3::splat(rmax), hi + DVec3::splat(rmax));
+    let diag = 2.0 * (hi - lo).length() + 1.0;
     let (w, h) = (cam.width as f64, cam.height as f64);
     // World size of a pixel at the model: for a fibre's own width.
     let px_world = match cam.projection {
@@ -419,123 +541,121 @@ pub fn frustum_keep(model: &HairModel, cam: &Camera, lights: &[DirectionalLight]
             2.0 * (c - cam.position).length() * (0.5 * fov_y).tan() / h
         }
     };
+    let box_planes = [
+        (DVec3::X, lo.x),
+        (DVec3::Y, lo.y),
+        (DVec3::Z, lo.z),
+        (-DVec3::X, -hi.x),
+        (-DVec3::Y, -hi.y),
+        (-DVec3::Z, -hi.z),
+    ];
     model
         .strands
         .par_iter()
         .map(|s| {
             let m = margin_px + 1.0 + s.radius / px_world.max(1e-12);
-            s.points.iter().any(|&p| {
-                if cam.project(p).is_some_and(|q| in_rect(q, w, h, m)) {
+            if s.points.iter().any(|&p| cam.project(p).is_some_and(|q| in_rect(q, w, h, m))) {
+                return true;
+            }
+            let segs: Vec<(DVec3, DVec3)> = if s.points.len() == 1 { vec![(s.points[0], s.points[0])] } else { s.points.windows(2).map(|p| (p[0], p[1])).collect() };
+            segs.iter().any(|&(a, b)| {
+                if project_segment(cam, a, b).is_some_and(|(pa, pb)| segment_meets_rect(pa, pb, w, h, m)) {
                     return true;
                 }
                 lights.iter().any(|l| {
                     let d = -l.direction;
-                    let s = exit_distance(p, d, lo, hi);
-                    s > 0.0 && project_segment(cam, p, p + d * s).is_some_and(|(a, b)| segment_meets_rect(a, b, w, h, m))
+                    let mut poly = vec![a, b, b + d * diag, a + d * diag];
+                    for &(n, c) in &box_planes {
+                        poly = clip_half_space(&poly, n, c);
+                        if poly.is_empty() {
+                            return false;
+                        }
+                    }
+                    polygon_meets_image(cam, &poly, m)
                 })
             })
         })
         .collect()
 }
 
-/// The absorption of a culled model: strand i of the culled BVH is strand `map[i]` of the full
-/// model, so per-strand jitter (seeded by the full model's index) is unchanged.
-pub struct CulledAbsorption {
-    pub inner: StrandMelanin,
-    pub map: Vec<usize>,
-}
-
-impl StrandAbsorption for CulledAbsorption {
-    fn sigma_a(&self, strand: usize, t: f64) -> [f64; 3] {
-        self.inner.sigma_a(self.map[strand], t)
-    }
-    fn region(&self, strand: usize) -> usize {
-        self.inner.region_of_strand(self.map[strand])
-    }
-}
-
 /// A render scene built from a scene file with optional culling and a given dual-scattering
-/// table resolution, the way `SceneFile::build` does it (from the same `SceneFile::parts`).
+/// table resolution: `SceneFile::parts`, the culling decision, then `SceneParts::assemble` (the
+/// same assembly as `SceneFile::build`).
 pub struct BuiltScene {
     pub scene: RenderScene,
     pub settings: RenderSettings,
     pub culling: Option<Culling>,
-    /// Strands and segments in the BVH.
-    pub strands: usize,
-    pub segments: usize,
-    pub region_names: Vec<String>,
+    /// Strands and segments in the BVH, region names and AOV colours.
+    pub info: SceneInfo,
 }
 
 /// Builds the scene (see [`BuiltScene`]); `cull` decides whether [`frustum_keep`] runs first.
 pub fn build_scene(sf: &SceneFile, overrides: &Overrides, cull: Cull, table: TableResolution) -> Result<BuiltScene, SceneError> {
-    let crate::scene::SceneParts { settings, width, height, camera, lights, ambient, background, params, model, melanin } = sf.parts(overrides)?;
+    let parts = sf.parts(overrides)?;
     table.validate().map_err(SceneError)?;
+    let culling = if cull != Cull::Off { Some(decide_culling(&parts, cull)) } else { None };
+    let (scene, settings, info) = parts.assemble(culling.as_ref().map(|c| c.keep.as_slice()), table).map_err(|e| SceneError(format!("plan: {e}")))?;
+    Ok(BuiltScene { scene, settings, culling, info })
+}
+
+/// The culling decision for a scene's parts (module doc).
+fn decide_culling(parts: &SceneParts, cull: Cull) -> Culling {
+    let SceneParts { settings, width, height, camera, lights, ambient, model, melanin, .. } = parts;
     let region_names: Vec<String> = melanin.regions().iter().map(|r| r.name.clone()).collect();
     let has_ambient = ambient.iter().any(|&v| v > 0.0) && settings.mode != Mode::Path;
-    let culling = if cull != Cull::Off {
-        let margin = if has_ambient { AMBIENT_MARGIN * width.max(height) as f64 } else { 0.0 };
-        // Path tracing scatters light off every fibre, in view or not; an ambient environment
-        // is occluded by every strand of a thick volume (measured by `melanin bench`: culling a
-        // head with an ambient margin of 10% of the image changes it by 2 Delta E00): neither is
-        // safe to cull.
-        let unsafe_why = if settings.mode == Mode::Path {
-            Some("path tracing scatters light off strands outside the view")
-        } else if has_ambient && cull == Cull::Safe {
-            Some("the ambient environment: any strand may occlude it for a visible one")
-        } else {
-            None
-        };
-        let keep = if unsafe_why.is_some() { vec![true; model.strands.len()] } else { frustum_keep(&model, &camera, &lights, margin) };
-        let kept = keep.iter().filter(|&&k| k).count();
-        let mut per_region = vec![0usize; region_names.len()];
-        for (i, &k) in keep.iter().enumerate() {
-            if k {
-                per_region[melanin.region_of_strand(i)] += 1;
-            }
-        }
-        let empty_regions = region_names.iter().zip(&per_region).filter(|(_, &n)| n == 0).map(|(r, _)| r.clone()).collect();
-        let culled = keep.len() - kept;
-        let reason = if let Some(w) = unsafe_why {
-            format!("all {} strands kept: {w}", keep.len())
-        } else if culled == 0 {
-            format!("all {} strands are in view or shadow it", keep.len())
-        } else {
-            format!(
-                "{culled} of {} strands ({:.0}%) are outside the view, its shadow volume{}; culled before the BVH build",
-                keep.len(),
-                100.0 * culled as f64 / keep.len() as f64,
-                if has_ambient { format!(" and a {:.0}% margin (ambient occlusion ignored beyond it)", 100.0 * AMBIENT_MARGIN) } else { String::new() }
-            )
-        };
-        Some(Culling { keep, kept, culled, empty_regions, reason })
+    let ambient_exact = has_ambient && settings.ambient_count == FibreCount::Rays;
+    let margin = if has_ambient && !ambient_exact && cull == Cull::IgnoreAmbient { AMBIENT_MARGIN * (*width).max(*height) as f64 } else { 0.0 };
+    // Path tracing scatters light off every fibre, in view or not. Density grids (the
+    // ambient's by default, the lights' with fibre_count "grid") are laid out over the bounds
+    // of all the hair built: culling would move their voxels and change every lookup. And an
+    // ambient environment whose fibres are counted from the grids may be occluded by any strand
+    // of a thick volume (measured by `melanin bench`: culling a head with a margin of 10% of
+    // the image changes it by 2 Delta E00). With exact counts (ambient_count "rays") the
+    // ambient directions are a fixed set (the integrator's Fibonacci sphere) and are swept like
+    // the lights: exact.
+    let grid_lights = settings.mode == Mode::Dual && settings.fibre_count == FibreCount::Grid && !lights.is_empty();
+    let unsafe_why = if settings.mode == Mode::Path {
+        Some("path tracing scatters light off strands outside the view")
+    } else if grid_lights {
+        Some("the lights' fibre counts come from density grids laid out over all the hair (render.fibre_count \"grid\"): culling would change them")
+    } else if has_ambient && !ambient_exact && cull == Cull::Safe {
+        Some("the ambient environment's fibre counts come from density grids over all the hair, and any strand may occlude it for a visible one (render.ambient_count \"rays\" culls exactly)")
     } else {
         None
     };
-    let mut geom = FiberGeometry::new();
-    let mut map = Vec::new();
-    for (i, s) in model.strands.iter().enumerate() {
-        if culling.as_ref().is_none_or(|c| c.keep[i]) {
-            geom.push_strand(&s.points, &s.t_at_points(), s.radius);
-            map.push(i);
+    let mut sweep = lights.clone();
+    if ambient_exact {
+        sweep.extend(fibonacci_sphere(settings.ambient_directions).into_iter().map(|direction| DirectionalLight { direction, irradiance: [0.0; 3] }));
+    }
+    let keep = if unsafe_why.is_some() { vec![true; model.strands.len()] } else { frustum_keep(model, camera, &sweep, margin) };
+    let kept = keep.iter().filter(|&&k| k).count();
+    let mut per_region = vec![0usize; region_names.len()];
+    for (i, &k) in keep.iter().enumerate() {
+        if k {
+            per_region[melanin.region_of_strand(i)] += 1;
         }
     }
-    if map.is_empty() {
-        return Err(SceneError("plan: no strand is in view".into()));
-    }
-    let strands = map.len();
-    let segments = geom.segment_count();
-    let bvh = Bvh::build(geom);
-    let shading = DualScattering::with_resolution(Marschner::new(params), table);
-    let scene = RenderScene {
-        bvh,
-        camera,
-        lights,
-        ambient,
-        background,
-        shading,
-        absorption: Box::new(CulledAbsorption { inner: melanin, map }),
+    let empty_regions = region_names.iter().zip(&per_region).filter(|(_, &n)| n == 0).map(|(r, _)| r.clone()).collect();
+    let culled = keep.len() - kept;
+    let reason = if let Some(w) = unsafe_why {
+        format!("all {} strands kept: {w}", keep.len())
+    } else if culled == 0 {
+        format!("all {} strands are in view or shadow it", keep.len())
+    } else {
+        format!(
+            "{culled} of {} strands ({:.0}%) are outside the view, its shadow volume{}; culled before the BVH build",
+            keep.len(),
+            100.0 * culled as f64 / keep.len() as f64,
+            if ambient_exact {
+                format!(" and the sweeps along the {} ambient directions", settings.ambient_directions)
+            } else if has_ambient {
+                format!(" and a {:.0}% margin (ambient occlusion ignored beyond it)", 100.0 * AMBIENT_MARGIN)
+            } else {
+                String::new()
+            }
+        )
     };
-    Ok(BuiltScene { scene, settings, culling, strands, segments, region_names })
+    Culling { keep, kept, culled, empty_regions, reason }
 }
 
 /// Builds the scene through the planner: culling (when `opts.cull`), the term plan, and (when
@@ -547,13 +667,7 @@ pub fn build_planned(sf: &SceneFile, overrides: &Overrides, opts: &PlanOptions, 
     plan.culling = b.culling.take();
     plan.estimated_saving += plan.culling.as_ref().map_or(0.0, |c| c.estimated_saving());
     if apply {
-        let not = plan.apply(&mut b.scene);
-        if !not.is_empty() {
-            plan.notes.push(format!(
-                "{} decided but not applied: the integrator has no switch for single lobes",
-                not.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ")
-            ));
-        }
+        plan.apply(&mut b.scene);
     }
     Ok(BuiltPlanned { built: b, plan })
 }
@@ -575,6 +689,8 @@ pub struct HitParts {
     pub backscatter: [f64; 3],
     /// Upper bound of the ambient environment's radiance (unoccluded).
     pub ambient_max: [f64; 3],
+    /// Lights that reach the hit crossing no fibre (where the direct lobes are evaluated).
+    pub lit: f64,
 }
 
 /// The radiance parts at the camera hits of a probe grid of `probe` x `probe` rays (pixel-cell
@@ -600,6 +716,7 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
                 let wi = light.direction;
                 let ex = scene.bvh.self_exclusion(hit.strand, hit.segment, x, wi);
                 let nf = scene.bvh.count_crossings(x, wi, 0.0, f64::INFINITY, Some(ex)) as f64;
+                hp.lit += (nf < 1.0) as u8 as f64;
                 let a = FiberAngles::from_directions(wi, wo, u);
                 let lobes = ds.model.lobes_rgb(&a, sigma);
                 let cos_i = a.theta_i.cos().max(0.0);
@@ -666,6 +783,7 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
         skipped_share: 0.0,
         estimated_saving: 0.0,
         notes: Vec::new(),
+        lit_fraction: 0.0,
     };
     if settings.mode == Mode::Path {
         plan.notes.push("path mode: the reference is never simplified; every term kept".into());
@@ -679,7 +797,8 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
     // upper bound for the ambient's own share: both conservative.
     let light = |p: &HitParts| p.light;
     let with_amb = |p: &HitParts| [0, 1, 2].map(|c| p.light[c] + p.ambient_max[c]);
-    let single_mode = settings.mode == Mode::Single;
+    let lit_fraction = parts.iter().map(|p| p.lit).sum::<f64>() / (parts.len() as f64 * scene.lights.len().max(1) as f64);
+    plan.lit_fraction = lit_fraction;
     let mut budget = opts.bound;
     for term in Term::ALL {
         let (share, p95) = match term {
@@ -690,19 +809,15 @@ pub fn plan_terms(scene: &RenderScene, settings: &RenderSettings, opts: &PlanOpt
             Term::DirectTRT => shares(&parts, |p| p.direct_trt, light),
         };
         let top = share.iter().copied().fold(0.0, f64::max);
-        let off_already = match term {
-            Term::Ambient => scene.ambient.iter().all(|&v| v == 0.0),
-            Term::Global => single_mode || scene.shading.d_f == 0.0,
-            Term::Backscatter => single_mode || scene.shading.d_b == 0.0,
-            _ => false,
-        };
+        let off_already = term.is_off(scene, settings.mode);
+        let applicable = term.applicable(settings.mode);
         let negligible = top <= opts.bound && p95 <= P95_FACTOR * opts.bound;
-        let saving = if term.applicable() && !off_already { estimated_saving(term, scene, settings) } else { 0.0 };
+        let saving = if applicable && !off_already { estimated_saving(term, scene, settings, lit_fraction) } else { 0.0 };
         let (skip, reason) = if off_already {
             (false, "already off in this scene or mode".to_string())
-        } else if negligible && !term.applicable() {
+        } else if negligible && !applicable {
             // Never a skip the render would not make: the plan is what runs.
-            (false, format!("{} within the bound, but kept: the integrator has no switch for single lobes", why(term, scene)))
+            (false, format!("{} within the bound, but kept: {} mode shows it unsimplified", why(term, scene), settings.mode.name()))
         } else if negligible && saving <= 0.0 {
             // An error for no gain: the shadow ray that counts fibres is traced either way.
             (false, format!("{} within the bound, but kept: skipping it saves no measurable time (melanin bench)", why(term, scene)))
@@ -731,6 +846,7 @@ fn why(term: Term, scene: &RenderScene) -> String {
         Term::Global => "little light reaches the hair through other fibres (dark hair: a_f^n ~ 0, or few shadowed points):".into(),
         Term::Backscatter => "little light is scattered back by the fibres behind (dark hair or a thin layer):".into(),
         Term::Ambient => "weak environment:".into(),
+        Term::DirectTRT => "TRT crosses the fibre's interior twice (dark hair absorbs it):".into(),
         _ => "small:".into(),
     }
 }
@@ -738,9 +854,9 @@ fn why(term: Term, scene: &RenderScene) -> String {
 /// An exact split of a `dual`-mode render with exact shadow-ray counts (`FibreCount::Rays`):
 /// per pixel, the lights' whole contribution and the direct R, TT and TRT lobes within it, at
 /// the integrator's own camera samples (the same generator streams and stratification), so that
-/// `image - lobe` is the render without that lobe's direct single scattering. `melanin bench`
-/// uses it to measure the error of skipping a lobe while the integrator has no lobe switch, and
-/// checks `light` against a render without ambient (they must agree to rounding).
+/// `image - lobe` is the render without that lobe's direct single scattering. An independent
+/// check of the lobe mask (`DualScattering::direct_lobes`, which the tests compare with it) and
+/// of the planner's lobe shares.
 pub struct LightSplit {
     /// What the integrator renders without the ambient environment: the lights' contribution,
     /// and the background seen by samples that miss the hair.
@@ -751,7 +867,6 @@ pub struct LightSplit {
 
 /// See [`LightSplit`].
 pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<LightSplit, String> {
-    use crate::integrator::FibreCount;
     use crate::sampling::{pixel_sample, Rng};
     use rayon::prelude::*;
     if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
@@ -811,6 +926,9 @@ pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<Lig
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bvh::{Bvh, FiberGeometry};
+    use crate::dual_scattering::DualScattering;
+    use crate::marschner::Marschner;
     use crate::strands::Strand;
 
     fn ortho(w: u32, h: u32, height: f64) -> Camera {
@@ -911,25 +1029,13 @@ mod tests {
         assert!(plan.skips(Term::Ambient), "{}", plan.explain());
         assert!(plan.estimated_saving > 0.0);
         for d in &plan.terms {
-            assert!(!d.skip || d.term.applicable(), "{:?} skipped without a switch", d.term);
+            assert!(!d.skip || d.term.applicable(settings.mode), "{:?} skipped without a switch", d.term);
             assert!(!d.skip || d.saving > 0.0, "{:?} skipped for no saving", d.term);
         }
         assert!(plan.skipped_share <= opts.bound);
         let mut planned = scene(0.0006);
-        assert!(plan.apply(&mut planned).is_empty());
-        let mean = |sc: &RenderScene| {
-            let o = render(sc, &settings, &|_, _| {}).unwrap();
-            let (mut m, mut n) = ([0.0; 3], 0.0);
-            for (p, &c) in o.image.pixels.iter().zip(&o.coverage) {
-                if c >= 0.5 {
-                    for k in 0..3 {
-                        m[k] += p[k];
-                    }
-                    n += 1.0;
-                }
-            }
-            m.map(|v| v / n)
-        };
+        plan.apply(&mut planned);
+        let mean = |sc: &RenderScene| hair_mean(&render(sc, &settings, &|_, _| {}).unwrap());
         let (a, b) = (mean(&full), mean(&planned));
         for c in 0..3 {
             assert!(a[c] > b[c], "the environment adds light (else the test proves nothing)");
@@ -937,5 +1043,176 @@ mod tests {
         }
         // A strong one (20%) is kept.
         assert!(!plan_terms(&scene(0.6), &settings, &opts).skips(Term::Ambient));
+    }
+
+    /// Mean radiance over the pixels with coverage >= 0.5.
+    fn hair_mean(o: &crate::integrator::RenderOutput) -> [f64; 3] {
+        let (mut m, mut n) = ([0.0; 3], 0.0);
+        for (p, &c) in o.image.pixels.iter().zip(&o.coverage) {
+            if c >= 0.5 {
+                for k in 0..3 {
+                    m[k] += p[k];
+                }
+                n += 1.0;
+            }
+        }
+        m.map(|v| v / n)
+    }
+
+    #[test]
+    fn lobe_mask_removes_exactly_the_split_lobe() {
+        // The split (unmasked lobes_rgb, an independent computation) says what each direct
+        // lobe adds; the masked render must be the full one minus that lobe, pixel by pixel.
+        use crate::integrator::{render, FibreCount, RenderSettings};
+        // A light from behind and above the hair: every lobe reaches the camera.
+        let back_lit = || {
+            let mut s = swatch_scene(120, 24, 2.0, 0.0, (0.15, 0.05));
+            s.lights[0].direction = DVec3::new(0.3, 0.6, -0.75).normalize();
+            s
+        };
+        let scene = back_lit();
+        let settings = RenderSettings { spp: 4, fibre_count: FibreCount::Rays, ..RenderSettings::default() };
+        let split = split_light(&scene, &settings).unwrap();
+        let mut lobes_seen = [0.0f64; 3];
+        for (l, term) in [(1usize, Term::DirectTT), (2, Term::DirectTRT)] {
+            let mut masked = back_lit();
+            term.switch_off(&mut masked);
+            assert!(term.is_off(&masked, Mode::Dual));
+            let out = render(&masked, &settings, &|_, _| {}).unwrap();
+            for i in 0..out.image.pixels.len() {
+                for c in 0..3 {
+                    let want = split.light[i][c] - split.lobes[l][i][c];
+                    let got = out.image.pixels[i][c];
+                    assert!((got - want).abs() <= 1e-9 * (1.0 + want.abs()), "{term:?} pixel {i}: {got} vs {want}");
+                    lobes_seen[l] += split.lobes[l][i][c];
+                }
+            }
+        }
+        assert!(lobes_seen[1] > 0.0 && lobes_seen[2] > 0.0, "the lobes must contribute here (else the test proves nothing): {lobes_seen:?}");
+    }
+
+    #[test]
+    fn a_planned_tt_skip_is_the_masked_render_and_stays_within_its_share() {
+        use crate::integrator::render;
+        // A side light (90 deg from the view) on brown hair: TT reaches the camera only from
+        // the swatch's edges (0.5% of the mean), so the plan skips it.
+        let scene = || {
+            let mut s = swatch_scene(150, 32, 3.0, 0.0, (0.2, 0.1));
+            s.lights[0].direction = DVec3::new(0.9, 0.3, 0.0).normalize();
+            s
+        };
+        let settings = RenderSettings { spp: 2, ..RenderSettings::default() };
+        let opts = PlanOptions::default();
+        let plan = plan_terms(&scene(), &settings, &opts);
+        assert!(plan.skips(Term::DirectTT), "{}", plan.explain());
+        let tt = plan.terms.iter().find(|d| d.term == Term::DirectTT).unwrap();
+        assert!(tt.saving > 0.0);
+        let mut planned = scene();
+        plan.apply(&mut planned);
+        // By hand: exactly the plan's skips.
+        let mut by_hand = scene();
+        for d in plan.terms.iter().filter(|d| d.skip) {
+            d.term.switch_off(&mut by_hand);
+        }
+        assert!(!by_hand.shading.direct_lobes[1]);
+        let (a, b) = (render(&planned, &settings, &|_, _| {}).unwrap(), render(&by_hand, &settings, &|_, _| {}).unwrap());
+        assert!(a.image.pixels == b.image.pixels, "the planned render differs from the masked one");
+        // The TT skip alone changes the hair's mean by at most its estimated share (probe)
+        // plus a tenth of the bound (the probe samples cell centres, the image every pixel),
+        // and by at most the bound.
+        let full = hair_mean(&render(&scene(), &settings, &|_, _| {}).unwrap());
+        let mut tt_off = scene();
+        Term::DirectTT.switch_off(&mut tt_off);
+        let off = hair_mean(&render(&tt_off, &settings, &|_, _| {}).unwrap());
+        let top = tt.share.iter().copied().fold(0.0, f64::max);
+        assert!(top > 0.1 * opts.bound, "TT must contribute here (else the test proves nothing): share {top}");
+        for c in 0..3 {
+            let change = (full[c] - off[c]) / full[c];
+            assert!(change >= 0.0, "a lobe adds light");
+            assert!(change <= top + 0.1 * opts.bound && change <= opts.bound, "channel {c}: TT skip changed the mean by {change:.5}, share {top:.5}, bound {}", opts.bound);
+        }
+    }
+
+    #[test]
+    fn lobe_shares_track_the_measured_change_where_the_lobe_matters() {
+        // Where TRT is well above the bound the plan keeps it, and its estimated share is within
+        // a factor 1.5 of what switching it off really changes (so the estimate used for small
+        // lobes is the right quantity, not a loose bound).
+        use crate::integrator::render;
+        let scene = || swatch_scene(150, 32, 3.0, 0.0, (0.12, 0.05));
+        let settings = RenderSettings { spp: 2, ..RenderSettings::default() };
+        let plan = plan_terms(&scene(), &settings, &PlanOptions::default());
+        let trt = plan.terms.iter().find(|d| d.term == Term::DirectTRT).unwrap();
+        assert!(!trt.skip, "{}", plan.explain());
+        let full = hair_mean(&render(&scene(), &settings, &|_, _| {}).unwrap());
+        let mut off = scene();
+        Term::DirectTRT.switch_off(&mut off);
+        let off = hair_mean(&render(&off, &settings, &|_, _| {}).unwrap());
+        for c in 0..3 {
+            let change = (full[c] - off[c]) / full[c];
+            assert!(change > 0.02, "channel {c}: TRT changes the mean by only {change:.4}: choose hair where it matters");
+            let ratio = trt.share[c] / change;
+            assert!((1.0 / 1.5..=1.5).contains(&ratio), "channel {c}: estimated share {:.4} vs measured {change:.4}", trt.share[c]);
+        }
+    }
+
+    #[test]
+    fn single_and_path_modes_never_skip_a_lobe() {
+        let scene = swatch_scene(150, 32, 3.0, 0.0, (0.2, 0.1));
+        for mode in [Mode::Single, Mode::Path] {
+            let settings = RenderSettings { spp: 2, mode, ..RenderSettings::default() };
+            let plan = plan_terms(&scene, &settings, &PlanOptions::default());
+            assert!(!plan.skips(Term::DirectTT) && !plan.skips(Term::DirectTRT), "{mode:?}: {}", plan.explain());
+        }
+    }
+
+    #[test]
+    fn culling_tests_whole_segments_not_only_points() {
+        // View x, y in [-1, 1]. A strand of one long segment from (-5, 0.5) to (5, 0.5): both
+        // points are outside the image, the segment crosses it.
+        let cam = ortho(64, 64, 2.0);
+        let long = Strand::new(vec![DVec3::new(-5.0, 0.5, 0.0), DVec3::new(5.0, 0.5, 0.0)], 0.01);
+        // A segment above the view, from (-5, 3) to (5, 3), under a light from straight above
+        // (+y): only its middle's shadow falls into the view; each end point's sweep (straight
+        // down at x = -+5) misses it.
+        let above = Strand::new(vec![DVec3::new(-5.0, 3.0, 0.0), DVec3::new(5.0, 3.0, 0.0)], 0.01);
+        let floor = strand_at(0.0, -2.5); // spreads the model's box below the view
+        let model = HairModel { strands: vec![long, above, floor] };
+        assert_eq!(frustum_keep(&model, &cam, &[], 0.0), vec![true, false, false]);
+        let top = DirectionalLight { direction: DVec3::Y, irradiance: [1.0; 3] };
+        assert_eq!(frustum_keep(&model, &cam, &[top], 0.0), vec![true, true, false]);
+    }
+
+    #[test]
+    fn culling_with_exact_ambient_counts_is_exact() {
+        use crate::integrator::render;
+        // A zoom on the left edge of a swatch with an ambient environment whose fibres are
+        // counted exactly (ambient_count rays): the ambient directions are swept like lights.
+        let text = |count: &str| {
+            format!(
+                r#"{{
+                "hair": {{ "swatch": {{ "strands": 200, "points_per_strand": 9, "root_x": [-1, 40], "root_y": 2, "span": 4 }} }},
+                "regions": [ {{ "name": "all", "eumelanin": 0.2, "pheomelanin": 0.05 }} ],
+                "camera": {{ "projection": "orthographic", "position": [-0.8, 0, 50], "look_at": [-0.8, 0, 0], "ortho_scale": 1.0 }},
+                "lights": [ {{ "direction": [0, 0, 1], "irradiance": [5, 5, 5] }} ],
+                "ambient": [0.3, 0.3, 0.3],
+                "render": {{ "width": 24, "height": 24, "spp": 2, "ambient_count": "{count}" }}
+            }}"#
+            )
+        };
+        let sf = SceneFile::parse(&text("rays"), std::path::Path::new("zoom.json")).unwrap();
+        let ov = Overrides::default();
+        let culled = build_scene(&sf, &ov, Cull::Safe, TableResolution::default()).unwrap();
+        let c = culled.culling.as_ref().unwrap();
+        assert!(c.culled > 0, "{}", c.reason);
+        let full = build_scene(&sf, &ov, Cull::Off, TableResolution::default()).unwrap();
+        let (a, b) = (render(&culled.scene, &culled.settings, &|_, _| {}).unwrap(), render(&full.scene, &full.settings, &|_, _| {}).unwrap());
+        let peak = b.image.pixels.iter().flatten().copied().fold(0.0, f64::max);
+        let dev = a.image.pixels.iter().flatten().zip(b.image.pixels.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(peak > 0.0 && dev <= 1e-9 * peak, "culled render differs by {dev} (peak {peak}), {} of 200 strands culled", c.culled);
+        // With the grid counts (the default) the planner keeps every strand.
+        let sf = SceneFile::parse(&text("grid"), std::path::Path::new("zoom.json")).unwrap();
+        let g = build_scene(&sf, &ov, Cull::Safe, TableResolution::default()).unwrap();
+        assert_eq!(g.culling.unwrap().culled, 0);
     }
 }
