@@ -16,6 +16,11 @@ pub enum Projection {
     Perspective { fov_y: f64 },
 }
 
+/// Largest image the renderer accepts, in pixels (16384 x 16384, i.e. 2^28: one 16k-wide
+/// square frame; a render holds about 60 bytes per pixel). [`crate::integrator::render`]
+/// refuses larger cameras, so pixel indices never overflow.
+pub const MAX_PIXELS: u64 = 1 << 28;
+
 /// A camera placed in the world, for an image of `width` x `height` pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {

@@ -310,11 +310,17 @@ const TILE: u32 = 16;
 /// Renders the scene. `progress(done, total)` is called as tiles finish (from worker threads).
 pub fn render(scene: &RenderScene, settings: &RenderSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<RenderOutput, String> {
     settings.validate()?;
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    if w == 0 || h == 0 || w as u64 * h as u64 > crate::camera::MAX_PIXELS {
+        return Err(format!(
+            "camera of {w} x {h} pixels: must be at least 1 x 1 and at most {} pixels",
+            crate::camera::MAX_PIXELS
+        ));
+    }
     let t0 = Instant::now();
     let prep = prepare(scene, settings);
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let (w, h) = (scene.camera.width, scene.camera.height);
     let tiles_x = w.div_ceil(TILE);
     let tiles_y = h.div_ceil(TILE);
     let total = (tiles_x * tiles_y) as u64;
@@ -339,7 +345,7 @@ pub fn render(scene: &RenderScene, settings: &RenderSettings, progress: &(dyn Fn
             (tx, ty, out)
         })
         .collect();
-    let n = (w * h) as usize;
+    let n = w as usize * h as usize;
     let mut out = RenderOutput {
         image: Image::new(w, h),
         coverage: vec![0.0; n],
@@ -602,6 +608,26 @@ mod tests {
     use super::*;
     use crate::bvh::FiberGeometry;
     use crate::camera::Projection;
+
+    #[test]
+    fn a_camera_beyond_the_pixel_limit_is_an_error_before_any_buffer() {
+        let mut g = FiberGeometry::new();
+        g.push_strand(&[DVec3::new(0.0, -1.0, 0.0), DVec3::new(0.0, 1.0, 0.0)], &[0.0, 1.0], 0.05);
+        // 65536^2 = 2^32 pixels: w * h in u32 wraps to 0; it must be refused, not rendered empty.
+        let camera = Camera::look_at(DVec3::new(0.0, 0.0, 5.0), DVec3::ZERO, DVec3::Y, Projection::Orthographic { height: 3.0 }, 65536, 65536)
+            .expect("the camera itself may be that large");
+        let scene = RenderScene {
+            bvh: Bvh::build(g),
+            camera,
+            lights: vec![],
+            ambient: [0.0; 3],
+            background: [0.0; 3],
+            shading: DualScattering::with_resolution(Marschner::new(Default::default()), crate::dual_scattering::TableResolution { n_theta: 9, n_sigma: 6, n_theta_d: 6, n_phi: 12, n_window: 4, n_theta_r: 24, ..Default::default() }),
+            absorption: Box::new(UniformAbsorption([1.0; 3])),
+        };
+        let err = render(&scene, &RenderSettings::default(), &|_, _| {}).err().expect("refused");
+        assert!(err.contains("65536 x 65536") && err.contains("at most"), "{err}");
+    }
 
     #[test]
     fn capped_light_counts_change_the_image_within_the_bound() {

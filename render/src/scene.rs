@@ -21,10 +21,9 @@ use crate::tfx::{self, TfxOptions};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Largest image [`SceneFile::settings`] accepts, in pixels (16384 x 16384, i.e. 2^28: one
-/// 16k-wide square frame). Larger sizes are refused with an error naming the keys, before any
-/// buffer is sized (the renderer counts pixels in u32).
-pub const MAX_PIXELS: u64 = 1 << 28;
+/// Largest image [`SceneFile::settings`] accepts ([`crate::camera::MAX_PIXELS`]); larger sizes
+/// are refused with an error naming the keys, before any buffer is sized.
+pub use crate::camera::MAX_PIXELS;
 
 /// Largest `render.grid_voxels` [`SceneFile::settings`] accepts (2^26 = 67 M voxels; the
 /// default is 200 000).
