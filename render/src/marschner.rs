@@ -992,7 +992,8 @@ pub struct Marschner {
 
 impl Marschner {
     /// The model for `params`, with its energy normalisation table (module doc; built in about
-    /// 1 ms in release, 1.7 ms for an eccentric fibre). Call [`FiberParams::validate`] first on user input; the functions stay
+    /// 1 ms in release, 1.7 ms for an eccentric fibre) and residual-lobe table. On user input use
+    /// [`Marschner::try_new`] (or [`FiberParams::validate`] first); the functions stay
     /// finite for any finite parameters but only mean something for valid ones (an eccentricity
     /// outside the validated range, where eta* of TRT would fall below 1, is clamped into it).
     pub fn new(mut params: FiberParams) -> Marschner {
@@ -1008,6 +1009,13 @@ impl Marschner {
         m.residual_table = Some(std::sync::Arc::new(ResidualTable::build(m.params.eta)));
         m.energy = EnergyScale::build(&m);
         m
+    }
+
+    /// [`Marschner::new`] for parameters from outside the program: Err (naming the parameter
+    /// and its valid range, [`FiberParams::validate`]) instead of the clamping of `new`.
+    pub fn try_new(params: FiberParams) -> Result<Marschner, String> {
+        params.validate()?;
+        Ok(Marschner::new(params))
     }
 
     /// The model with (`true`, what [`Marschner::new`] builds) or without (`false`: the paper's
@@ -1508,6 +1516,16 @@ mod tests {
             core.energy.d[j45] < 1.0,
             "the core table is scaled at 44.5 deg"
         );
+    }
+
+    #[test]
+    fn try_new_refuses_what_new_would_clamp() {
+        let bad = FiberParams { eccentricity: 0.2, ..FiberParams::default() };
+        let err = Marschner::try_new(bad).err().expect("an eccentricity of 0.2 is outside the range");
+        assert!(err.contains("eccentricity"), "{err}");
+        assert!(Marschner::try_new(FiberParams { eta: f64::NAN, ..FiberParams::default() }).is_err());
+        let ok = Marschner::try_new(FiberParams::default()).expect("the defaults are valid");
+        assert_eq!(ok.params, Marschner::new(FiberParams::default()).params);
     }
 
     #[test]

@@ -400,7 +400,7 @@ impl SceneParts {
             lights,
             ambient,
             background,
-            shading: DualScattering::with_resolution(Marschner::new(params), table),
+            shading: DualScattering::with_resolution(Marschner::try_new(params).map_err(SceneError)?, table),
             absorption,
         };
         Ok((scene, settings, info))
