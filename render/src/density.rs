@@ -250,8 +250,9 @@ impl DensityGrids {
     ///
     /// Why: fibres are lumpy (strands in clumps, gaps between layers), so at a given mean count
     /// more points see the light unobstructed than a Poisson medium would let through, and
-    /// exp(-n) of the grid's mean underestimates visibility (Jensen). Rendering then treats the
-    /// count toward j as Poisson with mean kappa_j n_grid.
+    /// exp(-n) of the grid's mean underestimates visibility (Jensen). Rendering then takes
+    /// exp(-kappa_j n_grid) as the unobstructed share toward j, and spreads the rest, 1 - that,
+    /// over a Poisson count of mean n_grid given at least one fibre (integrator.rs, ambient).
     pub fn calibrate_visibility(&mut self, bvh: &crate::bvh::Bvh, points: &[(DVec3, usize, usize)]) {
         let k = self.directions.len();
         if points.is_empty() || k == 0 {

@@ -32,7 +32,8 @@
 //! * the light arrives unscattered with probability p0_k = exp(-kappa_k n_k), where kappa_k is
 //!   calibrated once per render against exact shadow rays at the camera's first hits (hair is
 //!   lumpier than a Poisson medium, so exp(-n) alone underestimates visibility), and otherwise
-//!   forward-scattered with Zinke's d_f a_f^n, whose Poisson mean is exp(-n(1 - a_f)) - exp(-n);
+//!   (1 - p0_k) forward-scattered with Zinke's d_f a_f^n, averaged over a Poisson count of mean
+//!   n_k given at least one fibre: (exp(-n(1 - a_f)) - exp(-n)) / (1 - exp(-n));
 //! * directions are weighted by the lobes' longitudinal spread (a Gaussian in theta_i about
 //!   2 alpha - theta_o with variance 4 beta^2 + the direction set's spacing, from the table's
 //!   energy-weighted shifts and widths), so the specular cone counts more than grazing
@@ -497,6 +498,9 @@ struct Dir {
     m: f64,
     p0: f64,
     e_m: f64,
+    /// 1 / (1 - e^{-m}), the Poisson probability of crossing at least one fibre, inverted (0
+    /// for m = 0, where the conditional mean below is a_f by its limit).
+    inv_p_cross: f64,
     geo: f64,
     w_single: f64,
     w_back: f64,
@@ -544,6 +548,8 @@ fn ambient(scene: &RenderScene, settings: &RenderSettings, grids: &DensityGrids,
             m,
             p0: if exact { (m == 0.0) as u8 as f64 } else { exp_neg(-grids.kappa()[j] * m) },
             e_m: exp_neg(-m),
+            // expm1: no cancellation for small m (m = 1e-9 still has 7 digits).
+            inv_p_cross: if m > 1e-9 { 1.0 / -(-m).exp_m1() } else { 0.0 },
             geo: cos_j / cos2_td.max(1e-6),
             ..Dir::default()
         };
@@ -580,13 +586,23 @@ fn ambient(scene: &RenderScene, settings: &RenderSettings, grids: &DensityGrids,
         let mut acc = [0.0f64; 3];
         for d in dirs.iter() {
             // Light reaching x from this direction: unscattered with probability p0, else
-            // forward-scattered through n fibres with Zinke's d_f a_f^n. For a Poisson count of
-            // mean m, sum_{n >= 1} P(n) a_f^n = exp(-m (1 - a_f)) - exp(-m); the calibrated
-            // p0 corrects the share of unobstructed directions only.
+            // (1 - p0) forward-scattered through n >= 1 fibres with Zinke's d_f a_f^n. With the
+            // grid, n is Poisson of the grid's mean m given n >= 1: E[a_f^n | n >= 1] =
+            // (exp(-m (1 - a_f)) - exp(-m)) / (1 - exp(-m)), which tends to a_f as m -> 0. The
+            // two shares add to 1; weighting the scattered part by the uncalibrated
+            // 1 - exp(-m) instead, as before session 3, counted 13-41% of the light twice
+            // toward the camera's side where kappa < 1 (docs/render.md "Ambient grid vs rays").
             let t = match mode {
                 Mode::Single => d.p0,
                 _ if exact => d.p0 + (1.0 - d.p0) * ds.d_f * exp_neg(d.m * ln_af),
-                _ => d.p0 + ds.d_f * (exp_neg(-d.m * (1.0 - av.a_f)) - d.e_m).max(0.0),
+                _ => {
+                    let scattered = if d.inv_p_cross > 0.0 {
+                        (exp_neg(-d.m * (1.0 - av.a_f)) - d.e_m).max(0.0) * d.inv_p_cross
+                    } else {
+                        av.a_f
+                    };
+                    d.p0 + (1.0 - d.p0) * ds.d_f * scattered
+                }
             };
             acc[if d.back { 0 } else { 1 }] += d.w_single * t;
             acc[2] += d.w_back * t;
