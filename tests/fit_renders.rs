@@ -11,9 +11,9 @@ use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::spec::FitSpec;
 use melanin_fitting::surrogate::SurrogateConfig;
 use melanin_render::fiber::FiberParams;
-use melanin_render::integrator;
-use melanin_render::scene::{Overrides, SceneFile};
 use std::path::Path;
+
+mod common;
 
 /// Image size of the test renders (30 x 30 mm ortho view, 0.15 mm per pixel).
 const W: usize = 200;
@@ -43,35 +43,18 @@ fn scene(regions_json: &str, seed: u64, root_x: [f64; 2]) -> String {
 }
 
 fn render(scene_json: &str) -> Photo {
-    let sf = SceneFile::parse(scene_json, Path::new("test_scene.json")).expect("scene parses");
-    let (sc, settings, _) = sf.build(&Overrides::default()).expect("scene builds");
-    let out = integrator::render(&sc, &settings, &|_, _| {}).expect("renders");
-    let rgb = out.image.pixels.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
-    Photo::from_linear(out.image.width as usize, out.image.height as usize, rgb)
+    common::render_photo(scene_json, "test_scene.json")
 }
 
-/// Pixel x of world x (mm) and y of world y, for the scene's camera.
+/// Pixel x of world x (mm), for the scene's camera (common::swatch_region has the same map).
 fn px(x: f64) -> f64 {
     (x + 19.0) / 30.0 * W as f64
-}
-fn py(y: f64) -> f64 {
-    (15.0 - y) / 30.0 * H as f64
 }
 
 /// A region over the swatch spanning world x in [x0, x1] (inset 0.6 mm), roots at y = 13 mm,
 /// tips at y = -13 mm (the generator's swatch), rows inset 1 mm from both ends.
 fn region(name: &str, x0: f64, x1: f64) -> String {
-    let (a, b) = (px(x0 + 0.6).ceil(), px(x1 - 0.6).floor());
-    let (top, bottom) = (py(12.0).ceil(), py(-12.0).floor());
-    format!(
-        r#"{{"name": "{name}", "rects": [[{a}, {top}, {}, {}]], "root": [{}, {}], "tip": [{}, {}]}}"#,
-        b - a,
-        bottom - top,
-        0.5 * (a + b),
-        py(13.0),
-        0.5 * (a + b),
-        py(-13.0)
-    )
+    common::swatch_region(name, x0 + 0.6, x1 - 0.6, W, H)
 }
 
 fn fit(photo: &Photo, regions: &[String], knots: usize, exposure: &str) -> FitState {

@@ -16,9 +16,9 @@ use melanin_fitting::solver::FitOptions;
 use melanin_fitting::spec::FitSpec;
 use melanin_fitting::surrogate::SurrogateConfig;
 use melanin_render::fiber::FiberParams;
-use melanin_render::integrator;
-use melanin_render::scene::{Overrides, SceneFile};
 use std::path::Path;
+
+mod common;
 
 const N: usize = 96;
 const LIGHT: [f64; 3] = [0.3, 0.5, 0.81];
@@ -38,30 +38,18 @@ fn photo(e: f64, p: f64, seed: u64) -> Photo {
 }}"#,
         LIGHT[0], LIGHT[1], LIGHT[2]
     );
-    let sf = SceneFile::parse(&scene, Path::new("starts_scene.json")).expect("scene parses");
-    let (sc, settings, _) = sf.build(&Overrides::default()).expect("scene builds");
-    let out = integrator::render(&sc, &settings, &|_, _| {}).expect("renders");
-    let rgb = out.image.pixels.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
-    Photo::from_linear(out.image.width as usize, out.image.height as usize, rgb)
+    common::render_photo(&scene, "starts_scene.json")
 }
 
 fn fit(photo: &Photo, physics: &RenderPhysics, starts: usize) -> FitState {
     // The swatch spans world x in [-19, 11] mm (pixels 0..N) and y in [-13, 13] mm.
-    let px = |x: f64| (x + 19.0) / 30.0 * N as f64;
-    let py = |y: f64| (15.0 - y) / 30.0 * N as f64;
-    let (a, b, top, bottom) = (px(-9.0).ceil(), px(1.0).floor(), py(12.0).ceil(), py(-12.0).floor());
     let spec = format!(
         r#"{{"photo": "x.exr", "light": {{"direction": [{}, {}, {}]}}, "exposure": {{"value": 3.0}},
-            "regions": [{{"name": "all", "rects": [[{a}, {top}, {}, {}]], "root": [{}, {}], "tip": [{}, {}]}}]}}"#,
+            "regions": [{}]}}"#,
         LIGHT[0],
         LIGHT[1],
         LIGHT[2],
-        b - a,
-        bottom - top,
-        0.5 * (a + b),
-        py(13.0),
-        0.5 * (a + b),
-        py(-13.0)
+        common::swatch_region("all", -9.0, 1.0, N, N)
     );
     let spec = FitSpec::from_json(&spec, Path::new(""), None).expect("spec");
     run_fit_with(&spec, photo, physics, SurrogateConfig::default(), FitOptions { random_starts: starts, seed: 42 }, &mut |_| {}).expect("fit")
