@@ -152,7 +152,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
 
     let planned = bar.suspend(|| crate::plan_cmd::explain_fit(args.explain.as_deref(), &spec, &photo, &physics))?;
     let (spec, physics): (&FitSpec, &dyn PixelPhysics) = planned.as_ref().map_or((&spec, &physics), |p| (p.spec(), p.physics()));
-    let cpu0 = cpu_seconds();
+    let cpu0 = melanin_render::process_time::cpu_seconds();
     if args.starts > 1000 {
         return Err(CliError::usage(format!("--starts {}: at most 1000", args.starts)));
     }
@@ -165,7 +165,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         p.finish(&mut state);
     }
     let fit_seconds = state.seconds;
-    let fit_cpu = cpu_seconds().zip(cpu0).map(|(a, b)| a - b);
+    let fit_cpu = melanin_render::process_time::cpu_seconds().zip(cpu0).map(|(a, b)| a - b);
 
     bar.set_message("quality");
     let t = Instant::now();
@@ -264,14 +264,3 @@ fn starts_summary(state: &FitState) -> String {
     out
 }
 
-/// User + system CPU seconds of this process so far (Linux /proc; None elsewhere). Printed by
-/// --verbose beside the wall time, which on a shared machine also counts the other processes.
-fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name: utime and stime are the 12th and 13th.
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    // USER_HZ is 100 on Linux.
-    Some(ticks / 100.0)
-}

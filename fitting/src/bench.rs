@@ -234,7 +234,7 @@ struct RenderRun {
 /// One timed run of a render setting: scene build (strands, culling, BVH, table) and image.
 fn run_render(sf: &SceneFile, size: u32, v: &RSet, bound: f64) -> Result<RenderRun, String> {
     let ov = Overrides { mode: None, spp: Some(v.spp), width: Some(size / v.scale), height: Some(size / v.scale) };
-    let c0 = process_cpu_seconds();
+    let c0 = melanin_render::process_time::cpu_seconds();
     let t = Instant::now();
     let (mut scene, mut settings, plan, strands) = if v.plan {
         let p = planner::build_planned(sf, &ov, &PlanOptions { bound, ..PlanOptions::default() }, true).map_err(|e| e.to_string())?;
@@ -254,24 +254,12 @@ fn run_render(sf: &SceneFile, size: u32, v: &RSet, bound: f64) -> Result<RenderR
     }
     let out = integrator::render(&scene, &settings, &|_, _| {})?;
     let seconds = t.elapsed().as_secs_f64();
-    let cpu = match (c0, process_cpu_seconds()) {
+    let cpu = match (c0, melanin_render::process_time::cpu_seconds()) {
         (Some(a), Some(b)) => b - a,
         _ => f64::NAN,
     };
     let detail = format!("{strands} strands, setup {:.2} s, image loop {:.2} s", out.stats.setup_seconds, out.stats.render_seconds);
     Ok(RenderRun { seconds, cpu, out, plan, detail })
-}
-
-/// User + system CPU seconds of this process so far (all threads), from /proc/self/stat
-/// (clock ticks of 1/100 s, the kernel's USER_HZ on every Linux platform); None elsewhere.
-fn process_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the command name (which is in parentheses and may hold spaces): state is
-    // field 3, utime 14, stime 15.
-    let rest = &stat[stat.rfind(')')? + 1..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
-    Some((u + s) / 100.0)
 }
 
 /// Runs every setting `repeats` times, round-robin (one run of each setting per round), so

@@ -30,7 +30,12 @@ use melanin_render::strand_melanin::Curve;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use melanin_render::integrator::process_cpu_seconds as cpu_seconds;
+
+
+/// Process CPU seconds so far (0 where /proc is unreadable: the CPU columns are then 0).
+fn cpu_seconds() -> f64 {
+    melanin_render::process_time::cpu_seconds().unwrap_or(0.0)
+}
 
 struct Run {
     out: RenderOutput,

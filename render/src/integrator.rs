@@ -205,18 +205,6 @@ pub struct RenderStats {
     pub hair_samples: u64,
 }
 
-/// CPU seconds (user + system) this process has used so far, from /proc/self/stat (Linux; 0
-/// elsewhere): the robust time figure for benchmarks on a shared machine.
-pub fn process_cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // After the ")" that closes the command name the fields start at field 3 (state), so
-    // utime (field 14) and stime (15) are at indices 11 and 12; clock ticks of 1/100 s.
-    let after = s.rsplit(')').next().unwrap_or("");
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
-
 /// The image and its AOVs (per pixel, row-major from the top left).
 pub struct RenderOutput {
     pub image: Image,

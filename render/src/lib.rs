@@ -32,3 +32,4 @@ pub mod strands;
 pub mod tfx;
 pub mod scene;
 pub mod planner;
+pub mod process_time;
