@@ -10,7 +10,6 @@ use melanin_render::sampling::fibonacci_sphere;
 use melanin_render::scene::{Overrides, SceneFile};
 use std::time::Instant;
 
-
 /// Process CPU seconds so far (0 where /proc is unreadable: the CPU columns are then 0).
 fn cpu_seconds() -> f64 {
     melanin_render::process_time::cpu_seconds().unwrap_or(0.0)
