@@ -382,7 +382,7 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
     // Small per-pixel tally of regions (few regions in practice).
     let mut regions: Vec<(usize, u32)> = Vec::new();
     for s in 0..settings.spp {
-        let (dx, dy) = pixel_sample(s, settings.spp, &pixel_rng);
+        let (dx, dy) = pixel_sample(s, &pixel_rng);
         let (o, d) = scene.camera.ray(x as f64 + dx, y as f64 + dy);
         let l = match scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) {
             None => scene.background,

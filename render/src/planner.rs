@@ -882,7 +882,7 @@ pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<Lig
             let rng = Rng::new(settings.seed, y as u64 * w as u64 + x as u64);
             let mut acc = [[0.0f64; 3]; 4];
             for s in 0..settings.spp {
-                let (dx, dy) = pixel_sample(s, settings.spp, &rng);
+                let (dx, dy) = pixel_sample(s, &rng);
                 let (o, d) = cam.ray(x as f64 + dx, y as f64 + dy);
                 let Some(hit) = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) else {
                     for (a, b) in acc[0].iter_mut().zip(scene.background) {

@@ -67,19 +67,6 @@ impl Rng {
     }
 }
 
-/// The side of the square stratification used for `spp` samples per pixel: the largest k with
-/// k^2 <= spp. The remaining spp - k^2 samples are jittered uniformly over the pixel.
-pub fn strata_side(spp: u32) -> u32 {
-    let mut k = (spp as f64).sqrt() as u32;
-    while (k + 1) * (k + 1) <= spp {
-        k += 1;
-    }
-    while k > 0 && k * k > spp {
-        k -= 1;
-    }
-    k
-}
-
 /// Sample `index` (0-based) of a pixel, a point in [0, 1)^2: point `index` of the first two
 /// dimensions of the Sobol sequence, a (0, 2)-sequence in base 2, with a random digital shift
 /// (an XOR) per pixel. Every power-of-two prefix of it is a (0, m, 2)-net: one point in each of
@@ -87,13 +74,13 @@ pub fn strata_side(spp: u32) -> u32 {
 /// that includes the 2 x 2 or 4 x 4 squares of jittered strata; for 2, 8, 32 samples, where the
 /// squares do not fit, it still stratifies both axes); the shift keeps that structure and makes
 /// each point uniform on the pixel, so the pixel estimate stays unbiased. Counts that are not a
-/// power of two take the sequence's prefix (still well spread). `spp` is unused (the sequence is
-/// progressive); kept for the callers.
+/// power of two take the sequence's prefix (still well spread): the sequence is progressive, so
+/// the pixel's sample count is not needed.
 ///
 /// The shift comes from the first two draws of a COPY of `rng`: the generator is not advanced,
 /// so every sample of one pixel uses the same shift. Pass the pixel's own generator, and use
 /// [`Rng::after_pixel_shift`] for the pixel's other random numbers.
-pub fn pixel_sample(index: u32, _spp: u32, rng: &Rng) -> (f64, f64) {
+pub fn pixel_sample(index: u32, rng: &Rng) -> (f64, f64) {
     let mut r = rng.clone();
     let shift = ((r.next_u64() >> 32) as u32, (r.next_u64() >> 32) as u32);
     let (x, y) = sobol_02(index);
@@ -229,14 +216,10 @@ mod tests {
 
     #[test]
     fn strata_cover_the_pixel() {
-        assert_eq!(strata_side(16), 4);
-        assert_eq!(strata_side(15), 3);
-        assert_eq!(strata_side(1), 1);
-        assert_eq!(strata_side(0), 0);
         let r = Rng::new(0, 0);
         let mut cells = [0; 16];
         for i in 0..16 {
-            let (x, y) = pixel_sample(i, 16, &r);
+            let (x, y) = pixel_sample(i, &r);
             cells[(y * 4.0) as usize * 4 + (x * 4.0) as usize] += 1;
         }
         assert!(cells.iter().all(|&c| c == 1), "{cells:?}");
@@ -250,7 +233,7 @@ mod tests {
             let r = Rng::new(3, pixel);
             for m in 0..=6u32 {
                 let n = 1u32 << m;
-                let pts: Vec<(f64, f64)> = (0..n).map(|i| pixel_sample(i, n, &r)).collect();
+                let pts: Vec<(f64, f64)> = (0..n).map(|i| pixel_sample(i, &r)).collect();
                 for a in 0..=m {
                     let (cx, cy) = (1u32 << a, 1u32 << (m - a));
                     let mut cells = vec![0u32; n as usize];
@@ -266,7 +249,7 @@ mod tests {
         let n = 20_000;
         let (mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0);
         for pixel in 0..n {
-            let (x, y) = pixel_sample(5, 8, &Rng::new(1, pixel));
+            let (x, y) = pixel_sample(5, &Rng::new(1, pixel));
             (sx, sy, sxx, sxy) = (sx + x, sy + y, sxx + x * x, sxy + x * y);
         }
         let n = n as f64;
@@ -276,7 +259,7 @@ mod tests {
         let r = Rng::new(9, 9);
         let mut a = r.clone();
         let mut b = r.after_pixel_shift();
-        let _ = pixel_sample(0, 1, &r);
+        let _ = pixel_sample(0, &r);
         assert_eq!(a.next_u64(), r.clone().next_u64());
         a.next_u64();
         assert_eq!(a.next_u64(), b.next_u64());
