@@ -364,27 +364,27 @@ impl RenderPlan {
 ///   (one outlier of 31%): a = 0.050-0.066, median 0.058; the full-size bench 0.031-0.054. A
 ///   direction counted exactly ([`FibreCount::Rays`]) costs about 1.
 /// * [`TT_COST`], [`TRT_COST`] c, the direct lobe's share of a lit hit's light work (its root
-///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe's 16-point
-///   h-average, most of its cost), evaluated only where the light crosses no fibre (the
-///   probe's lit fraction f), so a one-light scene saves s = c f / (1 + k a) and
-///   c = s (1 + k a) / f. TRT: 0.19-0.27 on one thread, per hit (the model's unit); the full-size
-///   bench (192 px, 16 spp) implies 0.23 on the dark studio (0.6 on two scenes whose baseline
-///   was slow: their rows that remove no work also "saved" 8-11%), the quick bench 0.15 (median
-///   of nine rows: its fixed set-up dilutes the per-hit share): 0.25. TT: below the benches'
+///   solving, Fresnel, attenuation and M_p; TRT's includes the residual lobe, now a table
+///   lookup), evaluated only where the light crosses no fibre (the probe's lit fraction f), so a
+///   one-light scene saves s = c f / (1 + k a) and c = s (1 + k a) / f. TRT: 0.129-0.141 on one
+///   thread, per hit (the model's unit), in three runs after the residual lobe was tabulated:
+///   0.135. (Before the table, with the residual's 16-point h-average per evaluation: 0.19-0.27
+///   on one thread, 0.23 implied by the full-size bench, 0.15 by the quick bench, whose fixed
+///   set-up dilutes the per-hit share; the constant was 0.25.) TT: below the benches'
 ///   resolution (implied -0.08 to 0.25) and -0.11 to 0.02 on one thread (one root of a cubic):
 ///   0.02.
 /// * Global multiple scattering (d_f = 0) and local backscatter (d_b = 0) saved nothing
 ///   measurable (-3% to 6% CPU, within the noise): their parts of the shading are a few table
-///   reads, and the shadow ray that counts fibres is traced either way (an any-hit ray for
-///   d_f = 0 would change that; it does not exist yet), so their cost is 0 and the planner
-///   keeps them even where they are negligible.
+///   reads, so their cost is 0 and the planner keeps them even where they are negligible.
+///   (With d_f = 0 the light's fibre count is now an any-hit ray instead of a full count, which
+///   on the bench's swatches, with a mean count of 0.1, saves nothing the bench resolves.)
 ///
 /// The model leaves out the fixed set-up (strands, BVH, table, grids), so it overstates the
-/// saving of small renders a little. A cheaper residual lobe (a tabulated h-average) would
-/// lower TRT_COST: re-measure after such a change.
+/// saving of small renders a little. Re-measure the lobe costs after any change of the
+/// Marschner evaluation.
 pub const AMBIENT_DIR_COST: f64 = 0.058;
 pub const TT_COST: f64 = 0.02;
-pub const TRT_COST: f64 = 0.25;
+pub const TRT_COST: f64 = 0.135;
 pub const GLOBAL_COST: f64 = 0.0;
 pub const BACKSCATTER_COST: f64 = 0.0;
 
