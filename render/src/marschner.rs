@@ -996,17 +996,19 @@ impl Marschner {
     /// [`Marschner::try_new`] (or [`FiberParams::validate`] first); the functions stay
     /// finite for any finite parameters but only mean something for valid ones (an eccentricity
     /// outside the validated range, where eta* of TRT would fall below 1, is clamped into it).
-    pub fn new(mut params: FiberParams) -> Marschner {
+    pub fn new(params: FiberParams) -> Marschner {
+        Marschner::build(params, true)
+    }
+
+    /// The one constructor behind [`Marschner::new`] and [`Marschner::with_residual`]: each
+    /// table built once, for the model as chosen.
+    fn build(mut params: FiberParams, residual: bool) -> Marschner {
         use crate::fiber::{ECCENTRICITY_MAX, ECCENTRICITY_MIN};
         params.eccentricity = params.eccentricity.clamp(ECCENTRICITY_MIN, ECCENTRICITY_MAX);
-        let mut m = Marschner {
-            params,
-            residual: true,
-            energy: EnergyScale::identity(),
-            residual_table: None,
-        };
-        // The table first: the energy normalisation then integrates the model as evaluated.
-        m.residual_table = Some(std::sync::Arc::new(ResidualTable::build(m.params.eta)));
+        // The residual table first: the energy normalisation then integrates the model as
+        // evaluated.
+        let residual_table = residual.then(|| std::sync::Arc::new(ResidualTable::build(params.eta)));
+        let mut m = Marschner { params, residual, energy: EnergyScale::identity(), residual_table };
         m.energy = EnergyScale::build(&m);
         m
     }
@@ -1020,16 +1022,9 @@ impl Marschner {
 
     /// The model with (`true`, what [`Marschner::new`] builds) or without (`false`: the paper's
     /// three lobes R, TT, TRT) the residual lobe of the paths p >= 3; the energy normalisation
-    /// is rebuilt for the choice.
+    /// is built for the choice.
     pub fn with_residual(params: FiberParams, residual: bool) -> Marschner {
-        let mut m = Marschner::new(params);
-        if m.residual != residual {
-            m.residual = residual;
-            m.residual_table = None;
-            m.energy = EnergyScale::identity();
-            m.energy = EnergyScale::build(&m);
-        }
-        m
+        Marschner::build(params, residual)
     }
 
     /// True when the residual lobe p >= 3 is part of the model ([`Marschner::with_residual`]).
@@ -1199,7 +1194,12 @@ impl Marschner {
     #[inline]
     fn residual_mean<const C: usize>(&self, sec: &Section, theta_d: f64, sigma: &[f64; C]) -> [f64; C] {
         let Some(table) = self.residual_table.as_ref() else { return sec.residual_mean(sigma) };
-        // Per channel, so that a channel's value never depends on the others'.
+        // Every channel inside the table's domain (the usual case): one lookup, whose
+        // theta_d weights serve all channels; each channel's value is the same as alone.
+        if let Some(v) = table.lookup(theta_d, sigma) {
+            return v;
+        }
+        // Else per channel, so that a channel's value never depends on the others'.
         let mut out = [0.0; C];
         for (o, &s) in out.iter_mut().zip(sigma) {
             *o = match table.lookup(theta_d, &[s]) {
