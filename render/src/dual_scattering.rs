@@ -989,11 +989,7 @@ impl DualScattering {
         let a = FiberAngles::from_directions(wi, wo, tangent);
         // The direct single scattering shares its root solving across the channels.
         let direct = if n_fibres.is_nan() || n_fibres < 1.0 {
-            Some(if self.direct_lobes == [true; 3] {
-                self.model.lobes_rgb(&a, sigma_a)
-            } else {
-                self.model.lobes_rgb_masked(&a, sigma_a, self.direct_lobes)
-            })
+            Some(self.model.lobes_rgb_masked(&a, sigma_a, self.direct_lobes))
         } else {
             None
         };
@@ -1112,13 +1108,7 @@ impl DualScattering {
             sigma_f_sq: fw.sigma_f_sq,
         };
         if all || fw.direct_fraction > 0.0 {
-            let fs = single.unwrap_or_else(|| {
-                if self.direct_lobes == [true; 3] {
-                    self.model.eval(&angles, sigma_a)
-                } else {
-                    self.model.eval_masked(&angles, sigma_a, self.direct_lobes)
-                }
-            });
+            let fs = single.unwrap_or_else(|| self.model.eval_masked(&angles, sigma_a, self.direct_lobes));
             t.direct_single = fw.direct_fraction * fs * cos_i;
             t.direct_back = fw.direct_fraction * self.d_b * f_back(&b, ti, tr, 0.0) * cos_i;
         }
