@@ -26,7 +26,11 @@
 //! Also printed: the CPU time each mode needs for exactly 2, interpolated between the ladder's
 //! rows either side (log time linear in log error), and the speed-up at that equal error.
 //! `--dual-only` skips path tracing (iteration; the reference is then a dual render), and
-//! `--conv-spp N` sets the converged dual's samples (256).
+//! `--conv-spp N` sets the converged dual's samples (256). `--ref-cache FILE` keeps the path
+//! reference (image and coverage, f64, bit for bit) in FILE with the parameters it was made
+//! with, and reuses it when they match (the reference's own time is then not measured; it
+//! enters no figure): the reference is the bench's longest render, and times nothing the
+//! figures use. `--ref-only` stops after making (or loading) the reference.
 use melanin_render::image_io::{masked_delta_e00, Image};
 use melanin_render::integrator::{render, Mode, RenderOutput, RenderScene, RenderSettings};
 use melanin_render::scene::{Overrides, SceneFile};
@@ -80,6 +84,39 @@ fn spp_ladder(top: u32) -> Vec<u32> {
     v
 }
 
+/// The reference stored by `--ref-cache`: a first line naming the parameters, then width,
+/// height, and per pixel R, G, B and coverage as little-endian f64.
+fn load_reference(path: &std::path::Path, key: &str) -> Option<(Image, Vec<f64>)> {
+    let bytes = std::fs::read(path).ok()?;
+    let nl = bytes.iter().position(|&b| b == b'\n')?;
+    if &bytes[..nl] != key.as_bytes() {
+        println!("--ref-cache {}: made with other parameters; rendering anew", path.display());
+        return None;
+    }
+    let mut words = bytes[nl + 1..].chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")));
+    let (w, h) = (words.next()? as u32, words.next()? as u32);
+    let mut img = Image::new(w, h);
+    let mut cov = Vec::with_capacity(img.pixels.len());
+    for p in img.pixels.iter_mut() {
+        *p = [words.next()?, words.next()?, words.next()?];
+        cov.push(words.next()?);
+    }
+    Some((img, cov))
+}
+
+fn save_reference(path: &std::path::Path, key: &str, img: &Image, cov: &[f64]) {
+    let mut bytes = format!("{key}\n").into_bytes();
+    for v in [img.width as f64, img.height as f64] {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    for (p, c) in img.pixels.iter().zip(cov) {
+        for v in [p[0], p[1], p[2], *c] {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    melanin_render::atomic_file::replace_with(path, |tmp| std::fs::write(tmp, &bytes).map_err(|e| e.to_string())).unwrap_or_else(|e| panic!("--ref-cache {}: {e}", path.display()));
+}
+
 fn main() {
     let mut scene_path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/swatch10k.json"));
     let mut size = 256u32;
@@ -91,6 +128,8 @@ fn main() {
     let mut conv_spp = 256u32;
     let mut repeats = 3u32;
     let mut repeat_below = 10.0f64;
+    let mut ref_cache: Option<PathBuf> = None;
+    let mut ref_only = false;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -106,6 +145,13 @@ fn main() {
             "--conv-spp" => conv_spp = v.parse().expect("--conv-spp N"),
             "--repeats" => repeats = v.parse::<u32>().expect("--repeats N").max(1),
             "--repeat-below" => repeat_below = v.parse().expect("--repeat-below CPU_SECONDS"),
+            "--ref-cache" => ref_cache = Some(PathBuf::from(&v)),
+            "--ref-only" => {
+                // With --ref-cache: make (or check) the cached reference, nothing else.
+                ref_only = true;
+                i += 1;
+                continue;
+            }
             "--dual-only" => {
                 // Iteration aid: no path renders; the reference columns then hold the errors
                 // against the converged dual as well.
@@ -146,13 +192,40 @@ fn main() {
         t0.elapsed().as_secs_f64(),
         sf.spec.regions.iter().map(|r| (r.name.clone(), r.eumelanin.eval(0.5), r.pheomelanin.eval(0.5))).collect::<Vec<_>>()
     );
-    let reference = if dual_only {
-        run(&scene, &RenderSettings { seed: seed + 1000, ..base.clone() }, Mode::Dual, conv_spp)
-    } else {
-        run(&scene, &RenderSettings { seed: seed + 1000, ..base.clone() }, Mode::Path, ref_spp)
+    let ref_settings = RenderSettings { seed: seed + 1000, ..base.clone() };
+    let key = format!(
+        "dual_vs_path reference v1: {} size {size} ortho {ortho} rho {rho:?} {} spp {} seed {}",
+        scene_path.display(),
+        if dual_only { "dual" } else { "path" },
+        if dual_only { conv_spp } else { ref_spp },
+        ref_settings.seed
+    );
+    let cached = ref_cache.as_deref().and_then(|p| load_reference(p, &key));
+    let reference = match cached {
+        Some((image, coverage)) => {
+            println!("path reference: loaded from --ref-cache {}", ref_cache.as_ref().expect("cache path").display());
+            let n = image.pixels.len();
+            let out = RenderOutput { image, coverage, t: vec![f64::NAN; n], region: vec![None; n], stats: Default::default() };
+            Run { out, cpu: f64::NAN, wall: f64::NAN }
+        }
+        None => {
+            let r = if dual_only { run(&scene, &ref_settings, Mode::Dual, conv_spp) } else { run(&scene, &ref_settings, Mode::Path, ref_spp) };
+            if let Some(p) = &ref_cache {
+                save_reference(p, &key, &r.out.image, &r.out.coverage);
+            }
+            r
+        }
     };
     let mask: Vec<bool> = reference.out.coverage.iter().map(|&c| c >= 0.5).collect();
-    println!("path reference: {ref_spp} spp, {:.1} s CPU, {:.1} s wall, {} hair pixels", reference.cpu, reference.wall, mask.iter().filter(|&&m| m).count());
+    let hair_px = mask.iter().filter(|&&m| m).count();
+    if reference.cpu.is_nan() {
+        println!("path reference: {ref_spp} spp (cached), {hair_px} hair pixels");
+    } else {
+        println!("path reference: {ref_spp} spp, {:.1} s CPU, {:.1} s wall, {hair_px} hair pixels", reference.cpu, reference.wall);
+    }
+    if ref_only {
+        return;
+    }
     let dual_ref = run(&scene, &base, Mode::Dual, conv_spp);
     println!("dual converged: {conv_spp} spp, {:.1} s CPU, {:.1} s wall", dual_ref.cpu, dual_ref.wall);
     println!();
