@@ -141,6 +141,29 @@ impl Capsule {
     /// [`Capsule::interval`] without its early out.
     #[inline]
     fn interval_pieces(&self, o: DVec3, dir: DVec3) -> Option<(f64, f64)> {
+        self.interval_along(&self.along(dir), o, dir)
+    }
+
+    /// The parts of the interval that depend on the direction only (computed once per capsule
+    /// for a bundle of parallel rays; [`Capsule::interval`] computes them per ray: the same
+    /// operations either way, so the same bits).
+    #[inline]
+    fn along(&self, dir: DVec3) -> Along {
+        let a = dir.length_squared();
+        let dd = self.d.length_squared();
+        if dd <= 0.0 {
+            return Along { a, cyl: None };
+        }
+        let axis = self.d / dd.sqrt();
+        // Components perpendicular to the axis.
+        let dir_p = dir - axis * dir.dot(axis);
+        Along { a, cyl: Some((axis, dir_p, dir_p.length_squared(), dd.sqrt(), dir.dot(axis))) }
+    }
+
+    /// The interval given [`Capsule::along`]`(dir)`: the union of a finite cylinder and two
+    /// end spheres is convex, so the ray's intersection is one interval spanning the pieces'.
+    #[inline]
+    fn interval_along(&self, al: &Along, o: DVec3, dir: DVec3) -> Option<(f64, f64)> {
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         let mut add = |iv: Option<(f64, f64)>| {
@@ -149,16 +172,27 @@ impl Capsule {
                 hi = hi.max(b);
             }
         };
-        add(sphere_interval(o, dir, self.p0, self.r));
-        add(sphere_interval(o, dir, self.p0 + self.d, self.r));
-        add(cylinder_interval(o, dir, self.p0, self.d, self.r));
+        add(sphere_interval(o, dir, al.a, self.p0, self.r));
+        add(sphere_interval(o, dir, al.a, self.p0 + self.d, self.r));
+        if let Some(cyl) = al.cyl {
+            add(cylinder_interval(o, cyl, self.p0, self.r));
+        }
         (lo <= hi).then_some((lo, hi))
     }
 }
 
-fn sphere_interval(o: DVec3, dir: DVec3, c: DVec3, r: f64) -> Option<(f64, f64)> {
+/// The direction-only parts of a capsule's interval: |dir|^2, and for a segment of nonzero
+/// length (axis, dir perpendicular to the axis, its squared length, |d|, dir . axis).
+#[derive(Clone, Copy)]
+struct Along {
+    a: f64,
+    cyl: Option<(DVec3, DVec3, f64, f64, f64)>,
+}
+
+/// `a` = |dir|^2.
+#[inline]
+fn sphere_interval(o: DVec3, dir: DVec3, a: f64, c: DVec3, r: f64) -> Option<(f64, f64)> {
     let m = o - c;
-    let a = dir.length_squared();
     let b = m.dot(dir);
     // Subtracting the projection first keeps the discriminant accurate for distant origins.
     let perp = m - dir * (b / a);
@@ -172,18 +206,12 @@ fn sphere_interval(o: DVec3, dir: DVec3, c: DVec3, r: f64) -> Option<(f64, f64)>
 }
 
 /// Interval of the ray inside the finite cylinder of axis p0 -> p0 + d (no end caps needed:
-/// the spheres of the capsule cover the ends).
-fn cylinder_interval(o: DVec3, dir: DVec3, p0: DVec3, d: DVec3, r: f64) -> Option<(f64, f64)> {
-    let dd = d.length_squared();
-    if dd <= 0.0 {
-        return None;
-    }
-    let axis = d / dd.sqrt();
+/// the spheres of the capsule cover the ends), given (axis, dir_p, |dir_p|^2, |d|, dir . axis)
+/// of [`Capsule::along`].
+#[inline]
+fn cylinder_interval(o: DVec3, (axis, dir_p, a, len, nd): (DVec3, DVec3, f64, f64, f64), p0: DVec3, r: f64) -> Option<(f64, f64)> {
     let m = o - p0;
-    // Components perpendicular to the axis.
-    let dir_p = dir - axis * dir.dot(axis);
     let m_p = m - axis * m.dot(axis);
-    let a = dir_p.length_squared();
     let (mut t0, mut t1);
     if a <= 1e-300 {
         // Parallel to the axis: inside the infinite cylinder for all t or never.
@@ -205,9 +233,7 @@ fn cylinder_interval(o: DVec3, dir: DVec3, p0: DVec3, d: DVec3, r: f64) -> Optio
         t1 = tc + h;
     }
     // Slab 0 <= (m + t dir) . axis <= |d|.
-    let len = dd.sqrt();
     let md = m.dot(axis);
-    let nd = dir.dot(axis);
     if nd.abs() <= 1e-300 {
         if md < 0.0 || md > len {
             return None;
@@ -524,6 +550,7 @@ impl Bvh {
                 for pi in nd.first..nd.first + nd.count {
                     let c = &self.prims[pi as usize];
                     let (nrm, rr) = c.axis_test(d);
+                    let al = c.along(d);
                     let ck = c.key();
                     // The capsule's nearest depth: no ray whose best is nearer needs it.
                     let near = c.p0.dot(d).min((c.p0 + c.d).dot(d)) - c.r * d_len - m_depth;
@@ -538,7 +565,7 @@ impl Bvh {
                         if rr.is_some_and(|rr| Capsule::axis_rejects(c.p0, o, nrm, rr)) {
                             continue;
                         }
-                        let Some((t_in, _)) = c.interval_pieces(o, d) else { continue };
+                        let Some((t_in, _)) = c.interval_along(&al, o, d) else { continue };
                         if t_in <= 0.0 || !closer(t_in, ck, best[i].0, (key[i] != u64::MAX).then_some(key[i])) {
                             continue;
                         }
