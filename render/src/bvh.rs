@@ -553,7 +553,17 @@ impl Bvh {
                     let al = c.along(d);
                     let ck = c.key();
                     // The capsule's nearest depth: no ray whose best is nearer needs it.
-                    let near = c.p0.dot(d).min((c.p0 + c.d).dot(d)) - c.r * d_len - m_depth;
+                    let z0 = c.p0.dot(d);
+                    let dz = c.d.dot(d);
+                    let near = z0.min((c.p0 + c.d).dot(d)) - c.r * d_len - m_depth;
+                    // Per ray, a tighter bound: a capsule point on ray i lies within r of an
+                    // axis point whose projection across d is within r of the ray's (u, v):
+                    // the axis parameter is within (r + margin) / |D| of the projected
+                    // closest point, and the depth is linear along the axis.
+                    let (pu, pv) = (c.p0.dot(e1), c.p0.dot(e2));
+                    let (du, dv) = (c.d.dot(e1), c.d.dot(e2));
+                    let d2 = du * du + dv * dv;
+                    let proj = (d2 > 1e-12 * c.d.length_squared()).then(|| (1.0 / d2, (c.r + m_uv) / d2.sqrt()));
                     let mut bits = mask;
                     while bits != 0 {
                         let i = bits.trailing_zeros() as usize;
@@ -564,6 +574,13 @@ impl Bvh {
                         let o = rays[i].0;
                         if rr.is_some_and(|rr| Capsule::axis_rejects(c.p0, o, nrm, rr)) {
                             continue;
+                        }
+                        if let Some((inv_d2, w)) = proj {
+                            let sc = ((u[i] - pu) * du + (v[i] - pv) * dv) * inv_d2;
+                            let sg = if dz >= 0.0 { (sc - w).clamp(0.0, 1.0) } else { (sc + w).clamp(0.0, 1.0) };
+                            if z0 + sg * dz - c.r * d_len - m_depth > lim[i] {
+                                continue;
+                            }
                         }
                         let Some((t_in, _)) = c.interval_along(&al, o, d) else { continue };
                         if t_in <= 0.0 || !closer(t_in, ck, best[i].0, (key[i] != u64::MAX).then_some(key[i])) {
