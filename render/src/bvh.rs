@@ -330,6 +330,53 @@ pub struct Bvh {
     geometry: FiberGeometry,
     prims: Vec<Capsule>,
     nodes: Vec<Node>,
+    /// [`Bvh::intersect_bundle`]'s node boxes projected along the first direction it traced.
+    projected: std::sync::OnceLock<Projected>,
+}
+
+/// Node boxes projected along a direction `dir` for bundles of parallel rays: per node
+/// [u_lo, u_hi, v_lo, v_hi, near] with u, v the coordinates across `dir` (on the unit vectors
+/// `e1`, `e2`) and near the smallest p . dir over the box, each widened by `margin` (near by
+/// margin |dir|): the rounding allowance of the boxes' side, 1e-6 of the largest coordinate
+/// of the hierarchy, far above the projections' and the capsule quadratics' rounding (about
+/// 1e-16, and sqrt(1e-16 scale radius) for a grazing ray) and far below a fibre's width.
+/// `nodes` empty: project on the fly ([`Projected::project`]).
+struct Projected {
+    dir: DVec3,
+    e1: DVec3,
+    e2: DVec3,
+    margin: f64,
+    nodes: Vec<[f64; 5]>,
+}
+
+impl Projected {
+    fn new(nodes: &[Node], dir: DVec3) -> Projected {
+        let a = dir.abs();
+        let axis = if a.x <= a.y && a.x <= a.z {
+            DVec3::X
+        } else if a.y <= a.z {
+            DVec3::Y
+        } else {
+            DVec3::Z
+        };
+        let e1 = dir.cross(axis).normalize();
+        let e2 = dir.cross(e1).normalize();
+        let scale = nodes.first().map_or(0.0, |n| n.bounds.lo.abs().max(n.bounds.hi.abs()).max_element());
+        let mut p = Projected { dir, e1, e2, margin: 1e-6 * scale + 1e-300, nodes: Vec::new() };
+        p.nodes = nodes.iter().map(|n| p.project(&n.bounds)).collect();
+        p
+    }
+
+    #[inline]
+    fn project(&self, b: &Aabb) -> [f64; 5] {
+        let c = (b.lo + b.hi) * 0.5;
+        let h = (b.hi - b.lo) * 0.5;
+        let m = self.margin;
+        let (cu, hu) = (c.dot(self.e1), h.dot(self.e1.abs()) + m);
+        let (cv, hv) = (c.dot(self.e2), h.dot(self.e2.abs()) + m);
+        let near = c.dot(self.dir) - h.dot(self.dir.abs()) - m * self.dir.length();
+        [cu - hu, cu + hu, cv - hv, cv + hv, near]
+    }
 }
 
 /// Rays per traversal of [`Bvh::intersect_bundle`] (the width of its ray masks).
@@ -376,7 +423,7 @@ impl Bvh {
             flatten(root, 0, &mut nodes);
         }
         let prims: Vec<Capsule> = order.iter().map(|&(i, _)| prims[i as usize]).collect();
-        Bvh { geometry, prims, nodes }
+        Bvh { geometry, prims, nodes, projected: std::sync::OnceLock::new() }
     }
 
     pub fn geometry(&self) -> &FiberGeometry {
@@ -402,7 +449,8 @@ impl Bvh {
         self.traverse(o, dir, tmin, &mut best_t, |pi, t_lim| {
             let c = &self.prims[pi];
             let (t_in, _) = c.interval(o, dir)?;
-            if t_in <= tmin || !closer(t_in, c.key(), t_lim, best.map(|b| self.prims[b as usize].key())) {
+            // (The rule of `closer`, with the best's key looked up only at a tie.)
+            if t_in <= tmin || !(t_in < t_lim || (t_in == t_lim && best.is_some_and(|b| c.key() < self.prims[b as usize].key()))) {
                 return None;
             }
             if let Some(e) = exclude {
@@ -482,59 +530,54 @@ impl Bvh {
         debug_assert!(n >= 1 && n <= BUNDLE);
         let d = rays[0].1;
         let dd = d.length_squared();
-        // A frame across d: boxes and origins are projected on the same (unit) vectors e1, e2,
-        // and along d.
-        let a = d.abs();
-        let axis = if a.x <= a.y && a.x <= a.z {
-            DVec3::X
-        } else if a.y <= a.z {
-            DVec3::Y
+        let d_len = dd.sqrt();
+        // The node boxes projected along d: cached for the first direction traced (an
+        // orthographic camera's one direction), projected per visit for any other.
+        let cache = self.projected.get_or_init(|| Projected::new(&self.nodes, d));
+        let fresh;
+        let proj = if cache.dir == d {
+            cache
         } else {
-            DVec3::Z
+            fresh = Projected { nodes: Vec::new(), ..Projected::new(&self.nodes[..1], d) };
+            &fresh
         };
-        let e1 = d.cross(axis).normalize();
-        let e2 = d.cross(e1).normalize();
-        let (ae1, ae2, ad) = (e1.abs(), e2.abs(), d.abs());
+        let (e1, e2) = (proj.e1, proj.e2);
         // Projections u, v across the direction, depth s along it; lim[i] = s[i] + best_t[i] dd
-        // is the depth (in units of p . d) beyond which ray i needs nothing.
-        let mut u = [0.0; BUNDLE];
-        let mut v = [0.0; BUNDLE];
+        // (+ the margin) is the depth (in units of p . d) beyond which ray i needs nothing.
+        let mut u = [(0.0, 0.0); BUNDLE];
+        let mut v = [(0.0, 0.0); BUNDLE];
         let mut s = [0.0; BUNDLE];
         let mut lim = [f64::INFINITY; BUNDLE];
         let mut key = [u64::MAX; BUNDLE];
-        let root = self.nodes[0].bounds;
-        let mut scale = root.lo.abs().max(root.hi.abs()).max_element();
-        for (i, &(o, _)) in rays.iter().enumerate() {
-            (u[i], v[i], s[i]) = (o.dot(e1), o.dot(e2), o.dot(d));
+        let mut scale = 0.0f64;
+        for &(o, _) in rays {
             scale = scale.max(o.abs().max_element());
         }
         if !scale.is_finite() {
             return false;
         }
-        // Rounding margins, far above the projections' and the capsule quadratics' rounding
-        // (about 1e-16 and sqrt(1e-16 scale radius) relative to the scale) and far below a
-        // fibre's width.
-        let m_uv = 1e-6 * scale + 1e-300;
-        let d_len = dd.sqrt();
-        let m_depth = m_uv * d_len;
+        // The rays' rounding margin (the boxes carry theirs, see `Projected`).
+        let m_o = 1e-6 * scale;
+        let m_od = m_o * d_len;
+        for (i, &(o, _)) in rays.iter().enumerate() {
+            let (ou, ov) = (o.dot(e1), o.dot(e2));
+            (u[i], v[i], s[i]) = ((ou - m_o, ou + m_o), (ov - m_o, ov + m_o), o.dot(d));
+        }
+        let m_uv = proj.margin + m_o;
+        let m_depth = proj.margin * d_len;
         // Which of the rays in `mask` may meet node `ni`'s box, and its nearest depth.
         let test = |ni: u32, mask: u64, lim: &[f64; BUNDLE]| -> (u64, f64) {
-            let b = &self.nodes[ni as usize].bounds;
-            let c = (b.lo + b.hi) * 0.5;
-            let h = (b.hi - b.lo) * 0.5;
-            let (cu, hu) = (c.dot(e1), h.dot(ae1) + m_uv);
-            let (cv, hv) = (c.dot(e2), h.dot(ae2) + m_uv);
-            let near = c.dot(d) - h.dot(ad) - m_depth;
+            let b = if proj.nodes.is_empty() { proj.project(&self.nodes[ni as usize].bounds) } else { proj.nodes[ni as usize] };
             let mut hit = 0u64;
             let mut bits = mask;
             while bits != 0 {
                 let i = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                if (u[i] - cu).abs() <= hu && (v[i] - cv).abs() <= hv && near <= lim[i] {
+                if b[0] <= u[i].1 && b[1] >= u[i].0 && b[2] <= v[i].1 && b[3] >= v[i].0 && b[4] <= lim[i] {
                     hit |= 1 << i;
                 }
             }
-            (hit, near)
+            (hit, b[4])
         };
         let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
         let (mut mask, _) = test(0, all, &lim);
@@ -576,7 +619,7 @@ impl Bvh {
                             continue;
                         }
                         if let Some((inv_d2, w)) = proj {
-                            let sc = ((u[i] - pu) * du + (v[i] - pv) * dv) * inv_d2;
+                            let sc = ((0.5 * (u[i].0 + u[i].1) - pu) * du + (0.5 * (v[i].0 + v[i].1) - pv) * dv) * inv_d2;
                             let sg = if dz >= 0.0 { (sc - w).clamp(0.0, 1.0) } else { (sc + w).clamp(0.0, 1.0) };
                             if z0 + sg * dz - c.r * d_len - m_depth > lim[i] {
                                 continue;
@@ -588,7 +631,7 @@ impl Bvh {
                         }
                         best[i] = (t_in, pi);
                         key[i] = ck;
-                        lim[i] = s[i] + t_in * dd;
+                        lim[i] = s[i] + t_in * dd + m_od;
                     }
                 }
             } else {
