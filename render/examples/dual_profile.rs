@@ -265,7 +265,7 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
             std::hint::black_box(n);
             per(t0, set.len())
         });
-        println!("  camera rays per pixel ({k} a pixel, one intersect_bundle each): {us:.2} us per ray; {differ} of {} differ from the per-ray hits", set.len());
+        println!("  camera rays per pixel ({k} a pixel, one intersect_bundle each): {us:.2} us per ray; {differ} of {} differ from the per-ray hits ({} nodes: {:.1} MB of projected boxes)", set.len(), scene.bvh.node_count(), scene.bvh.node_count() as f64 * 40e-6);
     }
     let ex: Vec<_> = hits.iter().map(|(h, _)| scene.bvh.self_exclusion(h.strand, h.segment, h.point, light)).collect();
     let us = best(&|| {

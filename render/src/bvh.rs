@@ -122,7 +122,7 @@ impl Capsule {
     fn axis_test(&self, dir: DVec3) -> (DVec3, Option<f64>) {
         let n = dir.cross(self.d);
         let nn = n.length_squared();
-        let rr = (nn > 1e-24 * dir.length_squared() * self.d.length_squared()).then(|| self.r * self.r * nn * (1.0 + 1e-12));
+        let rr = (nn > 1e-24 * dir.length_squared() * self.d.length_squared()).then_some(self.r * self.r * nn * (1.0 + 1e-12));
         (n, rr)
     }
 
@@ -527,7 +527,7 @@ impl Bvh {
     /// when the traversal stack overflowed (the caller then traces the rays one by one).
     fn bundle_parallel(&self, rays: &[(DVec3, DVec3)], best: &mut [(f64, u32); BUNDLE]) -> bool {
         let n = rays.len();
-        debug_assert!(n >= 1 && n <= BUNDLE);
+        debug_assert!((1..=BUNDLE).contains(&n));
         let d = rays[0].1;
         let dd = d.length_squared();
         let d_len = dd.sqrt();
