@@ -179,29 +179,20 @@ impl FibreMoments {
         FibreMoments { layout, data: acc }
     }
 
-    /// Projected fibre area per volume seen along the unit direction w, per voxel.
-    fn sigma(&self, w: DVec3, region: VoxelBox) -> Vec<f32> {
-        let l = &self.layout;
-        let mut out = vec![0f32; l.voxel_count()];
-        for k in region.lo[2]..=region.hi[2] {
-            for j in region.lo[1]..=region.hi[1] {
-                for i in region.lo[0]..=region.hi[0] {
-                    let idx = l.index(i, j, k);
-                    let v = &self.data[idx].0;
-                    let rho = v[0] as f64;
-                    if rho <= 0.0 {
-                        continue;
-                    }
-                    let q = v[1] as f64 * w.x * w.x
-                        + v[2] as f64 * w.y * w.y
-                        + v[3] as f64 * w.z * w.z
-                        + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
-                    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
-                    out[idx] = (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32;
-                }
-            }
+    /// Projected fibre area per volume seen along the unit direction w at voxel `idx`.
+    #[inline(always)]
+    fn sigma_at(&self, idx: usize, w: DVec3) -> f32 {
+        let v = &self.data[idx].0;
+        let rho = v[0] as f64;
+        if rho <= 0.0 {
+            return 0.0;
         }
-        out
+        let q = v[1] as f64 * w.x * w.x
+            + v[2] as f64 * w.y * w.y
+            + v[3] as f64 * w.z * w.z
+            + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
+        // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+        (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
     }
 }
 
@@ -234,23 +225,20 @@ impl DensityGrids {
         let layout = moments.layout;
         let dirs: Vec<DVec3> = directions.iter().map(|d| d.normalize()).collect();
         let k = dirs.len();
-        let fields: Vec<Vec<f32>> = dirs
-            .par_iter()
-            .map(|&w| {
-                let region = layout.upstream_box(needed, w);
-                sweep(&layout, &moments.sigma(w, region), w, region)
-            })
-            .collect();
+        // Each direction's values over `needed` only, in its voxel order (x fastest).
+        let fields: Vec<Vec<f32>> = dirs.par_iter().map(|&w| sweep(moments, w, layout.upstream_box(needed, w), needed)).collect();
         // Interleaved over `needed` only (lookups read nothing else; the rest stays 0), voxel
         // by voxel so that the writes are contiguous.
         let mut n = vec![0f32; layout.voxel_count() * k];
+        let mut i = 0;
         for kk in needed.lo[2]..=needed.hi[2] {
             for jj in needed.lo[1]..=needed.hi[1] {
                 let row = layout.index(needed.lo[0], jj, kk);
                 for v in row..=row + (needed.hi[0] - needed.lo[0]) {
                     for (o, f) in n[v * k..(v + 1) * k].iter_mut().zip(&fields) {
-                        *o = f[v];
+                        *o = f[i];
                     }
+                    i += 1;
                 }
             }
         }
@@ -464,50 +452,84 @@ fn sweep_steps(l: &GridLayout, w: DVec3) -> Option<SweepSteps> {
     Some(SweepSteps { axis: a, b, c, delta, db: db as i64, dc: dc as i64, tb: ob - db, tc: oc - dc })
 }
 
-/// As the module says, over the voxels of `region` only (the rest stay 0); `region` must run
-/// to the upstream end of the sweep axis (as [`GridLayout::upstream_box`] does).
-fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox) -> Vec<f32> {
-    let mut n = vec![0f32; l.voxel_count()];
-    let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return n };
+/// As the module says, over the voxels of `region` only, returning the values in `needed`
+/// (which `region` must hold; x fastest); `region` must run to the upstream end of the sweep
+/// axis (as [`GridLayout::upstream_box`] does), and voxels outside it count as empty.
+///
+/// Layer by layer: sigma and n of the previous layer only are kept, in buffers with two empty
+/// voxels of padding on each side, so that the taps need no bounds tests (a tap outside the
+/// region reads 0, as an empty voxel; adding 0 changes no sum) and the rows run contiguously.
+/// The arithmetic per voxel is the plain form's of the tests (`sweep_plain`), bit for bit.
+fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<f32> {
+    let l = &m.layout;
+    let ext = |bx: &VoxelBox, ax: usize| bx.hi[ax] + 1 - bx.lo[ax];
+    let mut out = vec![0f32; ext(&needed, 0) * ext(&needed, 1) * ext(&needed, 2)];
+    let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return out };
     let stride = [1usize, l.dims[0], l.dims[0] * l.dims[1]];
-    let (sa, sb, sc) = (stride[a], stride[b], stride[c]);
-    let (nb, nc) = (l.dims[b] as i64, l.dims[c] as i64);
+    let (nb, nc) = (ext(&region, b), ext(&region, c));
+    const PAD: usize = 2;
+    let wd = nb + 2 * PAD;
+    let size = wd * (nc + 2 * PAD);
+    let (mut n_prev, mut s_prev, mut n_cur, mut s_cur) = (vec![0f32; size], vec![0f32; size], vec![0f32; size], vec![0f32; size]);
     // The upstream point of voxel (ib, ic) is (ib + ob, ic + oc) in the previous layer: the
-    // same integer offsets and bilinear weights for every voxel of the sweep.
+    // same offsets and bilinear weights for every voxel (db, dc in -1..=1, so PAD = 2 holds
+    // every tap).
     let taps = [(0i64, 0i64, (1.0 - tb) * (1.0 - tc)), (1, 0, tb * (1.0 - tc)), (0, 1, (1.0 - tb) * tc), (1, 1, tb * tc)];
-    // Upstream is the +a end when w points to +a.
+    let off = taps.map(|(xb, xc, _)| (PAD as i64 + dc + xc) * wd as i64 + PAD as i64 + db + xb).map(|o| o as usize);
+    let wt = taps.map(|t| t.2);
     let (a0, a1) = (region.lo[a], region.hi[a]);
     let layers: Vec<usize> = if w[a] > 0.0 { (a0..=a1).rev().collect() } else { (a0..=a1).collect() };
+    let half = 0.5 * delta;
+    let out_stride = [1usize, ext(&needed, 0), ext(&needed, 0) * ext(&needed, 1)];
     for (li, &ia) in layers.iter().enumerate() {
-        let base = ia * sa;
-        let prev = (li > 0).then(|| layers[li - 1] * sa);
-        for ic in region.lo[c] as i64..=region.hi[c] as i64 {
-            for ib in region.lo[b] as i64..=region.hi[b] as i64 {
-                let here = base + ic as usize * sc + ib as usize * sb;
-                let s_here = sigma[here] as f64;
-                let v = match prev {
-                    // Nothing upstream of the first (empty, padded) layer but half a step of it.
-                    None => 0.5 * delta * s_here,
-                    Some(pbase) => {
-                        let (mut n_up, mut s_up) = (0.0, 0.0);
-                        for &(xb, xc, wt) in &taps {
-                            let (jb, jc) = (ib + db + xb, ic + dc + xc);
-                            // Outside the layer is empty.
-                            if wt == 0.0 || jb < 0 || jc < 0 || jb >= nb || jc >= nc {
-                                continue;
-                            }
-                            let q = pbase + jc as usize * sc + jb as usize * sb;
-                            n_up += wt * n[q] as f64;
-                            s_up += wt * sigma[q] as f64;
-                        }
-                        n_up + 0.5 * delta * (s_here + s_up)
-                    }
-                };
-                n[here] = v as f32;
+        for icl in 0..nc {
+            let row = (icl + PAD) * wd + PAD;
+            let g = ia * stride[a] + (region.lo[c] + icl) * stride[c] + region.lo[b] * stride[b];
+            for (ibl, o) in s_cur[row..row + nb].iter_mut().enumerate() {
+                *o = m.sigma_at(g + ibl * stride[b], w);
             }
         }
+        for icl in 0..nc {
+            let row = (icl + PAD) * wd + PAD;
+            if li == 0 {
+                // Nothing upstream of the first (empty, padded) layer but half a step of it.
+                for (o, &s) in n_cur[row..row + nb].iter_mut().zip(&s_cur[row..row + nb]) {
+                    *o = (half * s as f64) as f32;
+                }
+                continue;
+            }
+            // Row of the previous layer each tap reads (tap offset minus the interior origin).
+            let (q0, q1, q2, q3) = (row + off[0] - PAD * wd - PAD, row + off[1] - PAD * wd - PAD, row + off[2] - PAD * wd - PAD, row + off[3] - PAD * wd - PAD);
+            let (n0, n1, n2, n3) = (&n_prev[q0..q0 + nb], &n_prev[q1..q1 + nb], &n_prev[q2..q2 + nb], &n_prev[q3..q3 + nb]);
+            let (s0, s1, s2, s3) = (&s_prev[q0..q0 + nb], &s_prev[q1..q1 + nb], &s_prev[q2..q2 + nb], &s_prev[q3..q3 + nb]);
+            let here = &s_cur[row..row + nb];
+            for (x, o) in n_cur[row..row + nb].iter_mut().enumerate() {
+                let mut n_up = 0.0;
+                let mut s_up = 0.0;
+                n_up += wt[0] * n0[x] as f64;
+                s_up += wt[0] * s0[x] as f64;
+                n_up += wt[1] * n1[x] as f64;
+                s_up += wt[1] * s1[x] as f64;
+                n_up += wt[2] * n2[x] as f64;
+                s_up += wt[2] * s2[x] as f64;
+                n_up += wt[3] * n3[x] as f64;
+                s_up += wt[3] * s3[x] as f64;
+                *o = (n_up + half * (here[x] as f64 + s_up)) as f32;
+            }
+        }
+        if (needed.lo[a]..=needed.hi[a]).contains(&ia) {
+            for ic in needed.lo[c]..=needed.hi[c] {
+                let row = (ic - region.lo[c] + PAD) * wd + PAD - region.lo[b];
+                let o = (ia - needed.lo[a]) * out_stride[a] + (ic - needed.lo[c]) * out_stride[c];
+                for ib in needed.lo[b]..=needed.hi[b] {
+                    out[o + (ib - needed.lo[b]) * out_stride[b]] = n_cur[row + ib];
+                }
+            }
+        }
+        std::mem::swap(&mut n_prev, &mut n_cur);
+        std::mem::swap(&mut s_prev, &mut s_cur);
     }
-    n
+    out
 }
 
 #[cfg(test)]
@@ -529,6 +551,119 @@ mod tests {
             g.push_strand(&pts, &t, 0.004);
         }
         g
+    }
+
+    /// The sigma of every voxel of `region` as it was computed before session 5 (the rest 0).
+    fn sigma_plain(m: &FibreMoments, w: DVec3, region: VoxelBox) -> Vec<f32> {
+        let l = &m.layout;
+        let mut out = vec![0f32; l.voxel_count()];
+        for k in region.lo[2]..=region.hi[2] {
+            for j in region.lo[1]..=region.hi[1] {
+                for i in region.lo[0]..=region.hi[0] {
+                    let idx = l.index(i, j, k);
+                    let v = &m.data[idx].0;
+                    let rho = v[0] as f64;
+                    if rho <= 0.0 {
+                        continue;
+                    }
+                    let q = v[1] as f64 * w.x * w.x
+                        + v[2] as f64 * w.y * w.y
+                        + v[3] as f64 * w.z * w.z
+                        + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
+                    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+                    out[idx] = (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32;
+                }
+            }
+        }
+        out
+    }
+
+
+    /// The sweep as it was before session 5: over the whole grid's storage, with bounds tests
+    /// per tap (the reference of the padded layer-by-layer `sweep`).
+    fn sweep_plain(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox) -> Vec<f32> {
+        let mut n = vec![0f32; l.voxel_count()];
+        let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return n };
+        let stride = [1usize, l.dims[0], l.dims[0] * l.dims[1]];
+        let (sa, sb, sc) = (stride[a], stride[b], stride[c]);
+        let (nb, nc) = (l.dims[b] as i64, l.dims[c] as i64);
+        // The upstream point of voxel (ib, ic) is (ib + ob, ic + oc) in the previous layer: the
+        // same integer offsets and bilinear weights for every voxel of the sweep.
+        let taps = [(0i64, 0i64, (1.0 - tb) * (1.0 - tc)), (1, 0, tb * (1.0 - tc)), (0, 1, (1.0 - tb) * tc), (1, 1, tb * tc)];
+        // Upstream is the +a end when w points to +a.
+        let (a0, a1) = (region.lo[a], region.hi[a]);
+        let layers: Vec<usize> = if w[a] > 0.0 { (a0..=a1).rev().collect() } else { (a0..=a1).collect() };
+        for (li, &ia) in layers.iter().enumerate() {
+            let base = ia * sa;
+            let prev = (li > 0).then(|| layers[li - 1] * sa);
+            for ic in region.lo[c] as i64..=region.hi[c] as i64 {
+                for ib in region.lo[b] as i64..=region.hi[b] as i64 {
+                    let here = base + ic as usize * sc + ib as usize * sb;
+                    let s_here = sigma[here] as f64;
+                    let v = match prev {
+                        // Nothing upstream of the first (empty, padded) layer but half a step of it.
+                        None => 0.5 * delta * s_here,
+                        Some(pbase) => {
+                            let (mut n_up, mut s_up) = (0.0, 0.0);
+                            for &(xb, xc, wt) in &taps {
+                                let (jb, jc) = (ib + db + xb, ic + dc + xc);
+                                // Outside the layer is empty.
+                                if wt == 0.0 || jb < 0 || jc < 0 || jb >= nb || jc >= nc {
+                                    continue;
+                                }
+                                let q = pbase + jc as usize * sc + jb as usize * sb;
+                                n_up += wt * n[q] as f64;
+                                s_up += wt * sigma[q] as f64;
+                            }
+                            n_up + 0.5 * delta * (s_here + s_up)
+                        }
+                    };
+                    n[here] = v as f32;
+                }
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn the_padded_sweep_equals_the_plain_sweep_bit_for_bit() {
+        // The layer-by-layer sweep with padded buffers against the earlier form (whole-grid
+        // storage, bounds tests per tap), for the whole grid and for a restricted box, toward
+        // steep, grazing, axis-parallel and voxel-diagonal directions (offsets of exactly one
+        // voxel sideways) of both signs.
+        let g = slab(600, 11);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let m = FibreMoments::build(&g, layout);
+        let c = layout.cell;
+        let mut dirs = vec![DVec3::X, -DVec3::Y, DVec3::Z, -DVec3::Z, DVec3::new(c.x, c.y, 0.0), DVec3::new(-c.x, 0.0, c.z), DVec3::new(c.x, -c.y, c.z)];
+        let mut rng = Rng::new(12, 0);
+        for _ in 0..12 {
+            dirs.push(crate::sampling::uniform_sphere(rng.uniform(), rng.uniform()));
+        }
+        let full = layout.full_box();
+        let small = layout.lookup_box(DVec3::new(0.8, -0.2, -0.6), DVec3::new(1.1, 0.1, -0.3));
+        let mut nonzero = 0;
+        for w in dirs {
+            let w = w.normalize();
+            for needed in [full, small] {
+                let region = layout.upstream_box(needed, w);
+                let plain = sweep_plain(&layout, &sigma_plain(&m, w, region), w, region);
+                let fast = sweep(&m, w, region, needed);
+                let mut i = 0;
+                for k in needed.lo[2]..=needed.hi[2] {
+                    for j in needed.lo[1]..=needed.hi[1] {
+                        for x in needed.lo[0]..=needed.hi[0] {
+                            let p = plain[layout.index(x, j, k)];
+                            assert_eq!(fast[i].to_bits(), p.to_bits(), "w {w} voxel ({x}, {j}, {k}): {} vs {p}", fast[i]);
+                            nonzero += (p > 0.0) as usize;
+                            i += 1;
+                        }
+                    }
+                }
+                assert_eq!(i, fast.len());
+            }
+        }
+        assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
     }
 
     #[test]
