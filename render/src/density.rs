@@ -165,14 +165,17 @@ impl FibreMoments {
                     continue;
                 }
                 let t = d / len;
-                let m = ((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).ceil().max(1.0) as usize;
+                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
                 let a = 2.0 * r * len / (m as f64 * vol);
                 let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
                 // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
                 let c0 = l.coords(seg[0]);
                 let dc = d * inv_cell / m as f64;
-                for q in 0..m {
-                    splat_point8(l, &mut acc, c0 + dc * (q as f64 + 0.5), &v);
+                // q as f64 counted in floats (exact: q < 2^53) saves the integer conversion.
+                let mut qf = 0.5;
+                for _ in 0..m {
+                    splat_point8(l, &mut acc, c0 + dc * qf, &v);
+                    qf += 1.0;
                 }
             }
         }
@@ -370,13 +373,104 @@ impl DensityGrids {
     }
 }
 
+/// x.ceil() without the libm call it is on baseline x86-64 (the same value for every x: the
+/// 1.5 * 2^52 rounding trick below 2^51 in magnitude, where it is exact; the library beyond).
+#[inline(always)]
+fn ceil_inline(x: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if !(x.abs() < (1u64 << 51) as f64) {
+        return x.ceil();
+    }
+    let r = (x + MAGIC) - MAGIC;
+    // r is x rounded to nearest; a zero result takes x's sign, as ceil's (-0.3 gives -0.0).
+    if r < x {
+        if r == -1.0 {
+            -0.0
+        } else {
+            r + 1.0
+        }
+    } else if r == 0.0 {
+        0.0f64.copysign(x)
+    } else {
+        r
+    }
+}
+
 /// Samples per voxel edge used to spread a segment over the voxels it crosses.
 const SPLAT_SAMPLES_PER_CELL: f64 = 1.0;
 
 /// Adds the lanes `v` to the eight voxels around the continuous voxel coordinates `c`, with
 /// trilinear weights (voxels outside the grid are skipped).
+///
+/// The values are those of the plain form kept in the tests (`splat_point8_plain`), bit for
+/// bit: the same floor, weights `(wx wy) wz` in f64 rounded to f32, and one add per voxel (so
+/// the order of the corners changes no sum). Cheaper: the floor and the voxel indices come from
+/// the 1.5 * 2^52 rounding trick (no float-to-int conversions, whose saturating forms cost
+/// branches), the weights of a row pair are formed once, and the two voxels of a row are
+/// neighbours in memory.
 #[inline(always)]
 fn splat_point8(l: &GridLayout, grid: &mut [Moments8], c: DVec3, v: &[f32; 8]) {
+    // The trick is exact for |x| < 2^51; beyond (far outside any grid), or NaN, the plain form.
+    const LIM: f64 = (1u64 << 50) as f64;
+    if !(c.x.abs() < LIM && c.y.abs() < LIM && c.z.abs() < LIM) {
+        return splat_point8_plain(l, grid, c, v);
+    }
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    // floor(x) as a float and an integer: x + MAGIC lies in [2^52, 2^53), where the ulp is 1,
+    // so it is MAGIC plus x rounded to nearest, exactly, and its bits are MAGIC's plus that.
+    let fl = |x: f64| -> (f64, i64) {
+        let t = x + MAGIC;
+        let (r, k) = (t - MAGIC, t.to_bits() as i64 - MAGIC.to_bits() as i64);
+        if r > x {
+            (r - 1.0, k - 1)
+        } else {
+            (r, k)
+        }
+    };
+    let ((bx, ix), (by, iy), (bz, iz)) = (fl(c.x), fl(c.y), fl(c.z));
+    let (fx, fy, fz) = (c.x - bx, c.y - by, c.z - bz);
+    let (wx, wy, wz) = ([1.0 - fx, fx], [1.0 - fy, fy], [1.0 - fz, fz]);
+    let (d0, d1, d2) = (l.dims[0] as i64, l.dims[1] as i64, l.dims[2] as i64);
+    if ix >= 0 && iy >= 0 && iz >= 0 && ix + 1 < d0 && iy + 1 < d1 && iz + 1 < d2 {
+        let (sy, sz) = (l.dims[0], l.dims[0] * l.dims[1]);
+        let i0 = ((iz * d1 + iy) * d0 + ix) as usize;
+        let wxy = [[wx[0] * wy[0], wx[1] * wy[0]], [wx[0] * wy[1], wx[1] * wy[1]]];
+        for (dk, &wzk) in wz.iter().enumerate() {
+            for (dj, w2) in wxy.iter().enumerate() {
+                let row = i0 + dk * sz + dj * sy;
+                let (w0, w1) = ((w2[0] * wzk) as f32, (w2[1] * wzk) as f32);
+                let pair = &mut grid[row..row + 2];
+                for (a, b) in pair[0].0.iter_mut().zip(v) {
+                    *a += w0 * b;
+                }
+                for (a, b) in pair[1].0.iter_mut().zip(v) {
+                    *a += w1 * b;
+                }
+            }
+        }
+        return;
+    }
+    for (dk, &wzk) in wz.iter().enumerate() {
+        for (dj, &wyj) in wy.iter().enumerate() {
+            for (di, &wxi) in wx.iter().enumerate() {
+                let (i, j, k) = (ix + di as i64, iy + dj as i64, iz + dk as i64);
+                if i < 0 || j < 0 || k < 0 || i >= d0 || j >= d1 || k >= d2 {
+                    continue;
+                }
+                let w = (wxi * wyj * wzk) as f32;
+                let cell = &mut grid[((k * d1 + j) * d0 + i) as usize].0;
+                for (a, b) in cell.iter_mut().zip(v) {
+                    *a += w * b;
+                }
+            }
+        }
+    }
+}
+
+/// [`splat_point8`] in its plain form (before session 5): the reference of the tests, and the
+/// fallback for coordinates beyond the rounding trick's range.
+#[inline(never)]
+fn splat_point8_plain(l: &GridLayout, grid: &mut [Moments8], c: DVec3, v: &[f32; 8]) {
     // floor without the libm call it is on baseline x86-64 (same value for |c| < 2^63).
     let fl = |x: f64| {
         let t = x as i64 as f64;
@@ -664,6 +758,54 @@ mod tests {
             }
         }
         assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
+    }
+
+    #[test]
+    fn inline_ceil_equals_the_library_ceil() {
+        let mut rng = Rng::new(13, 0);
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 0.7, -0.7, 2.5, -2.5, 1e-300, -1e-300, 4503599627370495.5, 2f64.powi(51), -(2f64.powi(51)), 1e300, f64::INFINITY, f64::NEG_INFINITY];
+        for _ in 0..20_000 {
+            let e = (rng.uniform() * 60.0 - 20.0).exp2();
+            xs.push((rng.uniform() - 0.5) * e);
+            xs.push((rng.uniform() * 40.0).round() + if rng.uniform() < 0.5 { 0.0 } else { 0.5 });
+        }
+        for x in xs {
+            assert_eq!(ceil_inline(x).to_bits(), x.ceil().to_bits(), "x = {x:e}");
+        }
+        assert!(ceil_inline(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_splat_equals_its_plain_form_bit_for_bit() {
+        // Random points inside, at the edges of and outside a small grid, including integer
+        // and half-integer coordinates and negative zero: the same sums in every lane.
+        let g = slab(20, 3);
+        let l = GridLayout::fit(&g, 2_000, 8).unwrap();
+        let (mut a, mut b) = (vec![Moments8::default(); l.voxel_count()], vec![Moments8::default(); l.voxel_count()]);
+        let mut rng = Rng::new(14, 0);
+        let d = DVec3::new(l.dims[0] as f64, l.dims[1] as f64, l.dims[2] as f64);
+        for n in 0..50_000 {
+            let mut c = DVec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * (d + 4.0) - 2.0;
+            if n % 7 == 0 {
+                c = (c * 2.0).round() * 0.5;
+            }
+            if n % 11 == 0 {
+                c.x = -0.0;
+            }
+            let v = [0, 1, 2, 3, 4, 5, 6, 7].map(|i| if i == 7 { 0.0 } else { (rng.uniform() - 0.3) as f32 });
+            splat_point8(&l, &mut a, c, &v);
+            splat_point8_plain(&l, &mut b, c, &v);
+        }
+        for p in [DVec3::splat(1e17), DVec3::new(-3e15, 1.0, 1.0)] {
+            splat_point8(&l, &mut a, p, &[1.0; 8]);
+            splat_point8_plain(&l, &mut b, p, &[1.0; 8]);
+        }
+        let mut touched = 0;
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits));
+            touched += (x.0[0] != 0.0) as usize;
+        }
+        assert!(touched * 10 > l.voxel_count() * 9, "{touched} of {}", l.voxel_count());
     }
 
     #[test]
