@@ -33,7 +33,7 @@ impl GridLayout {
     /// `min_per_axis` voxels along every axis (thin swatches get flat voxels). None for empty
     /// geometry.
     pub fn fit(geom: &FiberGeometry, budget: usize, min_per_axis: usize) -> Option<GridLayout> {
-        let (lo, hi) = geom.bounds()?;
+        let (lo, hi) = strand_bounds(geom)?;
         let ext = (hi - lo).max(DVec3::splat(1e-9));
         let h = (ext.x * ext.y * ext.z / budget.max(1) as f64).cbrt();
         let mut dims = [0usize; 3];
@@ -58,6 +58,25 @@ impl GridLayout {
     fn coords(&self, p: DVec3) -> DVec3 {
         (p - self.lo) / self.cell - 0.5
     }
+}
+
+/// [`FiberGeometry::bounds`], bit for bit, with the radius applied once per strand instead of
+/// once per point: rounding is monotone, so min(p - r) = min(p) - r exactly (and likewise for
+/// max), and the per-point work is only the min and max.
+fn strand_bounds(geom: &FiberGeometry) -> Option<(DVec3, DVec3)> {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for s in 0..geom.strand_count() {
+        let pts = geom.strand_points(s);
+        if pts.is_empty() {
+            continue;
+        }
+        let (l, h) = pts.iter().fold((pts[0], pts[0]), |(l, h), &p| (l.min(p), h.max(p)));
+        let r = DVec3::splat(geom.radius[s]);
+        lo = lo.min(l - r);
+        hi = hi.max(h + r);
+    }
+    (lo.x <= hi.x).then_some((lo, hi))
 }
 
 /// An inclusive box of voxel indices, `lo[a] ..= hi[a]` per axis.
@@ -597,18 +616,21 @@ fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<
             let (n0, n1, n2, n3) = (&n_prev[q0..q0 + nb], &n_prev[q1..q1 + nb], &n_prev[q2..q2 + nb], &n_prev[q3..q3 + nb]);
             let (s0, s1, s2, s3) = (&s_prev[q0..q0 + nb], &s_prev[q1..q1 + nb], &s_prev[q2..q2 + nb], &s_prev[q3..q3 + nb]);
             let here = &s_cur[row..row + nb];
-            for (x, o) in n_cur[row..row + nb].iter_mut().enumerate() {
+            // Zipped slices of one length: no bounds tests in the loop.
+            let taps_n = n0.iter().zip(n1).zip(n2).zip(n3);
+            let taps_s = s0.iter().zip(s1).zip(s2).zip(s3);
+            for ((o, &h), ((((&a0, &a1), &a2), &a3), (((&b0, &b1), &b2), &b3))) in n_cur[row..row + nb].iter_mut().zip(here).zip(taps_n.zip(taps_s)) {
                 let mut n_up = 0.0;
                 let mut s_up = 0.0;
-                n_up += wt[0] * n0[x] as f64;
-                s_up += wt[0] * s0[x] as f64;
-                n_up += wt[1] * n1[x] as f64;
-                s_up += wt[1] * s1[x] as f64;
-                n_up += wt[2] * n2[x] as f64;
-                s_up += wt[2] * s2[x] as f64;
-                n_up += wt[3] * n3[x] as f64;
-                s_up += wt[3] * s3[x] as f64;
-                *o = (n_up + half * (here[x] as f64 + s_up)) as f32;
+                n_up += wt[0] * a0 as f64;
+                s_up += wt[0] * b0 as f64;
+                n_up += wt[1] * a1 as f64;
+                s_up += wt[1] * b1 as f64;
+                n_up += wt[2] * a2 as f64;
+                s_up += wt[2] * b2 as f64;
+                n_up += wt[3] * a3 as f64;
+                s_up += wt[3] * b3 as f64;
+                *o = (n_up + half * (h as f64 + s_up)) as f32;
             }
         }
         if (needed.lo[a]..=needed.hi[a]).contains(&ia) {
@@ -806,6 +828,18 @@ mod tests {
             touched += (x.0[0] != 0.0) as usize;
         }
         assert!(touched * 10 > l.voxel_count() * 9, "{touched} of {}", l.voxel_count());
+    }
+
+    #[test]
+    fn strand_bounds_equal_the_geometry_bounds_bit_for_bit() {
+        let mut g = slab(300, 21);
+        // Radii that round differently against the coordinates, a one-point strand, an empty one.
+        g.push_strand(&[DVec3::new(0.1, 0.2, 0.3)], &[0.0], 1.0 / 3.0);
+        g.push_strand(&[], &[], 0.5);
+        g.push_strand(&[DVec3::new(-7.0, 1e-3, 2.5), DVec3::new(3.3, -0.1, 1.0 / 7.0)], &[0.0, 1.0], 0.0123456789);
+        let (a, b) = (strand_bounds(&g).unwrap(), g.bounds().unwrap());
+        assert_eq!([a.0.to_array(), a.1.to_array()].map(|v| v.map(f64::to_bits)), [b.0.to_array(), b.1.to_array()].map(|v| v.map(f64::to_bits)));
+        assert!(strand_bounds(&FiberGeometry::new()).is_none());
     }
 
     #[test]
