@@ -161,43 +161,27 @@ impl FibreMoments {
     /// The moments inside `region` only (zero elsewhere): segments that cannot reach it are
     /// skipped, so the values in `region` are those of [`FibreMoments::build`], bit for bit.
     pub fn build_in(geom: &FiberGeometry, layout: GridLayout, region: VoxelBox) -> FibreMoments {
-        let l = &layout;
+        FibreMoments::build_in_with(geom, layout, region, true)
+    }
+
+    /// [`FibreMoments::build_in`], with AVX where the CPU has it and `allow_avx` (the tests
+    /// compare the two). AVX is only a wider encoding of the same IEEE operations (Rust never
+    /// fuses a multiply and an add on its own), so the sums are the same bit for bit; it halves
+    /// the instructions of the eight-lane adds, the bulk of the splat.
+    fn build_in_with(geom: &FiberGeometry, layout: GridLayout, region: VoxelBox, allow_avx: bool) -> FibreMoments {
         // Summed in f32, the type the moments are kept in (relative rounding ~1e-7 per voxel
         // over its few hundred splats; the f64 sums before session 4 were rounded to f32 at
         // the end).
-        let mut acc = vec![Moments8::default(); l.voxel_count()];
-        let vol = l.cell.x * l.cell.y * l.cell.z;
-        let inv_cell = DVec3::ONE / l.cell;
-        // A splat point touches the voxels whose centres are within one cell of it per axis:
-        // the world box of the region's centres grown by a cell.
-        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
-        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
-        for s in 0..geom.strand_count() {
-            let r = geom.radius[s];
-            for seg in geom.strand_points(s).windows(2) {
-                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
-                    continue;
-                }
-                let d = seg[1] - seg[0];
-                let len = d.length();
-                if len <= 0.0 {
-                    continue;
-                }
-                let t = d / len;
-                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
-                let a = 2.0 * r * len / (m as f64 * vol);
-                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
-                // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
-                let c0 = l.coords(seg[0]);
-                let dc = d * inv_cell / m as f64;
-                // q as f64 counted in floats (exact: q < 2^53) saves the integer conversion.
-                let mut qf = 0.5;
-                for _ in 0..m {
-                    splat_point8(l, &mut acc, c0 + dc * qf, &v);
-                    qf += 1.0;
-                }
-            }
+        let mut acc = vec![Moments8::default(); layout.voxel_count()];
+        #[cfg(target_arch = "x86_64")]
+        if allow_avx && std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX (detected just above), the one condition of calling a
+            // function compiled for it.
+            unsafe { splat_segments_avx(geom, &layout, region, &mut acc) };
+            return FibreMoments { layout, data: acc };
         }
+        let _ = allow_avx;
+        splat_segments(geom, &layout, region, &mut acc);
         FibreMoments { layout, data: acc }
     }
 
@@ -390,6 +374,51 @@ impl DensityGrids {
             tmp[j]
         }
     }
+}
+
+/// The splat of [`FibreMoments::build_in`]: every segment that can reach `region`, at points
+/// spaced at most one voxel apart along each axis, into `acc`.
+#[inline(always)]
+fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
+        let vol = l.cell.x * l.cell.y * l.cell.z;
+        let inv_cell = DVec3::ONE / l.cell;
+        // A splat point touches the voxels whose centres are within one cell of it per axis:
+        // the world box of the region's centres grown by a cell.
+        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
+        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
+        for s in 0..geom.strand_count() {
+            let r = geom.radius[s];
+            for seg in geom.strand_points(s).windows(2) {
+                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                    continue;
+                }
+                let d = seg[1] - seg[0];
+                let len = d.length();
+                if len <= 0.0 {
+                    continue;
+                }
+                let t = d / len;
+                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
+                let a = 2.0 * r * len / (m as f64 * vol);
+                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
+                // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
+                let c0 = l.coords(seg[0]);
+                let dc = d * inv_cell / m as f64;
+                // q as f64 counted in floats (exact: q < 2^53) saves the integer conversion.
+                let mut qf = 0.5;
+                for _ in 0..m {
+                    splat_point8(l, acc, c0 + dc * qf, &v);
+                    qf += 1.0;
+                }
+            }
+        }
+}
+
+/// [`splat_segments`] compiled with AVX (see [`FibreMoments::build_in`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn splat_segments_avx(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
+    splat_segments(geom, l, region, acc)
 }
 
 /// x.ceil() without the libm call it is on baseline x86-64 (the same value for every x: the
@@ -840,6 +869,21 @@ mod tests {
         let (a, b) = (strand_bounds(&g).unwrap(), g.bounds().unwrap());
         assert_eq!([a.0.to_array(), a.1.to_array()].map(|v| v.map(f64::to_bits)), [b.0.to_array(), b.1.to_array()].map(|v| v.map(f64::to_bits)));
         assert!(strand_bounds(&FiberGeometry::new()).is_none());
+    }
+
+    #[test]
+    fn the_avx_splat_equals_the_baseline_splat_bit_for_bit() {
+        // (Where the CPU lacks AVX both runs take the baseline path and the test is trivial.)
+        let g = slab(400, 22);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let region = layout.lookup_box(DVec3::new(0.3, -0.6, -0.9), DVec3::new(1.6, 0.7, -0.1));
+        let (a, b) = (FibreMoments::build_in_with(&g, layout, region, true), FibreMoments::build_in_with(&g, layout, region, false));
+        let mut nonzero = 0;
+        for (x, y) in a.data.iter().zip(&b.data) {
+            assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits));
+            nonzero += (x.0[0] > 0.0) as usize;
+        }
+        assert!(nonzero > 1000, "{nonzero}");
     }
 
     #[test]
