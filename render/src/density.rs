@@ -426,7 +426,7 @@ fn splat_segments_avx(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, ac
 #[inline(always)]
 fn ceil_inline(x: f64) -> f64 {
     const MAGIC: f64 = 6_755_399_441_055_744.0;
-    if !(x.abs() < (1u64 << 51) as f64) {
+    if x.is_nan() || x.abs() >= (1u64 << 51) as f64 {
         return x.ceil();
     }
     let r = (x + MAGIC) - MAGIC;
