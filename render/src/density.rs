@@ -33,7 +33,7 @@ impl GridLayout {
     /// `min_per_axis` voxels along every axis (thin swatches get flat voxels). None for empty
     /// geometry.
     pub fn fit(geom: &FiberGeometry, budget: usize, min_per_axis: usize) -> Option<GridLayout> {
-        let (lo, hi) = geom.bounds()?;
+        let (lo, hi) = strand_bounds(geom)?;
         let ext = (hi - lo).max(DVec3::splat(1e-9));
         let h = (ext.x * ext.y * ext.z / budget.max(1) as f64).cbrt();
         let mut dims = [0usize; 3];
@@ -58,6 +58,25 @@ impl GridLayout {
     fn coords(&self, p: DVec3) -> DVec3 {
         (p - self.lo) / self.cell - 0.5
     }
+}
+
+/// [`FiberGeometry::bounds`], bit for bit, with the radius applied once per strand instead of
+/// once per point: rounding is monotone, so min(p - r) = min(p) - r exactly (and likewise for
+/// max), and the per-point work is only the min and max.
+fn strand_bounds(geom: &FiberGeometry) -> Option<(DVec3, DVec3)> {
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for s in 0..geom.strand_count() {
+        let pts = geom.strand_points(s);
+        if pts.is_empty() {
+            continue;
+        }
+        let (l, h) = pts.iter().fold((pts[0], pts[0]), |(l, h), &p| (l.min(p), h.max(p)));
+        let r = DVec3::splat(geom.radius[s]);
+        lo = lo.min(l - r);
+        hi = hi.max(h + r);
+    }
+    (lo.x <= hi.x).then_some((lo, hi))
 }
 
 /// An inclusive box of voxel indices, `lo[a] ..= hi[a]` per axis.
@@ -142,66 +161,44 @@ impl FibreMoments {
     /// The moments inside `region` only (zero elsewhere): segments that cannot reach it are
     /// skipped, so the values in `region` are those of [`FibreMoments::build`], bit for bit.
     pub fn build_in(geom: &FiberGeometry, layout: GridLayout, region: VoxelBox) -> FibreMoments {
-        let l = &layout;
+        FibreMoments::build_in_with(geom, layout, region, true)
+    }
+
+    /// [`FibreMoments::build_in`], with AVX where the CPU has it and `allow_avx` (the tests
+    /// compare the two). AVX is only a wider encoding of the same IEEE operations (Rust never
+    /// fuses a multiply and an add on its own), so the sums are the same bit for bit; it halves
+    /// the instructions of the eight-lane adds, the bulk of the splat.
+    fn build_in_with(geom: &FiberGeometry, layout: GridLayout, region: VoxelBox, allow_avx: bool) -> FibreMoments {
         // Summed in f32, the type the moments are kept in (relative rounding ~1e-7 per voxel
         // over its few hundred splats; the f64 sums before session 4 were rounded to f32 at
         // the end).
-        let mut acc = vec![Moments8::default(); l.voxel_count()];
-        let vol = l.cell.x * l.cell.y * l.cell.z;
-        let inv_cell = DVec3::ONE / l.cell;
-        // A splat point touches the voxels whose centres are within one cell of it per axis:
-        // the world box of the region's centres grown by a cell.
-        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
-        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
-        for s in 0..geom.strand_count() {
-            let r = geom.radius[s];
-            for seg in geom.strand_points(s).windows(2) {
-                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
-                    continue;
-                }
-                let d = seg[1] - seg[0];
-                let len = d.length();
-                if len <= 0.0 {
-                    continue;
-                }
-                let t = d / len;
-                let m = ((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).ceil().max(1.0) as usize;
-                let a = 2.0 * r * len / (m as f64 * vol);
-                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
-                // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
-                let c0 = l.coords(seg[0]);
-                let dc = d * inv_cell / m as f64;
-                for q in 0..m {
-                    splat_point8(l, &mut acc, c0 + dc * (q as f64 + 0.5), &v);
-                }
-            }
+        let mut acc = vec![Moments8::default(); layout.voxel_count()];
+        #[cfg(target_arch = "x86_64")]
+        if allow_avx && std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX (detected just above), the one condition of calling a
+            // function compiled for it.
+            unsafe { splat_segments_avx(geom, &layout, region, &mut acc) };
+            return FibreMoments { layout, data: acc };
         }
+        let _ = allow_avx;
+        splat_segments(geom, &layout, region, &mut acc);
         FibreMoments { layout, data: acc }
     }
 
-    /// Projected fibre area per volume seen along the unit direction w, per voxel.
-    fn sigma(&self, w: DVec3, region: VoxelBox) -> Vec<f32> {
-        let l = &self.layout;
-        let mut out = vec![0f32; l.voxel_count()];
-        for k in region.lo[2]..=region.hi[2] {
-            for j in region.lo[1]..=region.hi[1] {
-                for i in region.lo[0]..=region.hi[0] {
-                    let idx = l.index(i, j, k);
-                    let v = &self.data[idx].0;
-                    let rho = v[0] as f64;
-                    if rho <= 0.0 {
-                        continue;
-                    }
-                    let q = v[1] as f64 * w.x * w.x
-                        + v[2] as f64 * w.y * w.y
-                        + v[3] as f64 * w.z * w.z
-                        + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
-                    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
-                    out[idx] = (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32;
-                }
-            }
+    /// Projected fibre area per volume seen along the unit direction w at voxel `idx`.
+    #[inline(always)]
+    fn sigma_at(&self, idx: usize, w: DVec3) -> f32 {
+        let v = &self.data[idx].0;
+        let rho = v[0] as f64;
+        if rho <= 0.0 {
+            return 0.0;
         }
-        out
+        let q = v[1] as f64 * w.x * w.x
+            + v[2] as f64 * w.y * w.y
+            + v[3] as f64 * w.z * w.z
+            + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
+        // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+        (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
     }
 }
 
@@ -234,23 +231,20 @@ impl DensityGrids {
         let layout = moments.layout;
         let dirs: Vec<DVec3> = directions.iter().map(|d| d.normalize()).collect();
         let k = dirs.len();
-        let fields: Vec<Vec<f32>> = dirs
-            .par_iter()
-            .map(|&w| {
-                let region = layout.upstream_box(needed, w);
-                sweep(&layout, &moments.sigma(w, region), w, region)
-            })
-            .collect();
+        // Each direction's values over `needed` only, in its voxel order (x fastest).
+        let fields: Vec<Vec<f32>> = dirs.par_iter().map(|&w| sweep(moments, w, layout.upstream_box(needed, w), needed)).collect();
         // Interleaved over `needed` only (lookups read nothing else; the rest stays 0), voxel
         // by voxel so that the writes are contiguous.
         let mut n = vec![0f32; layout.voxel_count() * k];
+        let mut i = 0;
         for kk in needed.lo[2]..=needed.hi[2] {
             for jj in needed.lo[1]..=needed.hi[1] {
                 let row = layout.index(needed.lo[0], jj, kk);
                 for v in row..=row + (needed.hi[0] - needed.lo[0]) {
                     for (o, f) in n[v * k..(v + 1) * k].iter_mut().zip(&fields) {
-                        *o = f[v];
+                        *o = f[i];
                     }
+                    i += 1;
                 }
             }
         }
@@ -382,13 +376,149 @@ impl DensityGrids {
     }
 }
 
+/// The splat of [`FibreMoments::build_in`]: every segment that can reach `region`, at points
+/// spaced at most one voxel apart along each axis, into `acc`.
+#[inline(always)]
+fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
+        let vol = l.cell.x * l.cell.y * l.cell.z;
+        let inv_cell = DVec3::ONE / l.cell;
+        // A splat point touches the voxels whose centres are within one cell of it per axis:
+        // the world box of the region's centres grown by a cell.
+        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
+        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
+        for s in 0..geom.strand_count() {
+            let r = geom.radius[s];
+            for seg in geom.strand_points(s).windows(2) {
+                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                    continue;
+                }
+                let d = seg[1] - seg[0];
+                let len = d.length();
+                if len <= 0.0 {
+                    continue;
+                }
+                let t = d / len;
+                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
+                let a = 2.0 * r * len / (m as f64 * vol);
+                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
+                // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
+                let c0 = l.coords(seg[0]);
+                let dc = d * inv_cell / m as f64;
+                // q as f64 counted in floats (exact: q < 2^53) saves the integer conversion.
+                let mut qf = 0.5;
+                for _ in 0..m {
+                    splat_point8(l, acc, c0 + dc * qf, &v);
+                    qf += 1.0;
+                }
+            }
+        }
+}
+
+/// [`splat_segments`] compiled with AVX (see [`FibreMoments::build_in`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn splat_segments_avx(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
+    splat_segments(geom, l, region, acc)
+}
+
+/// x.ceil() without the libm call it is on baseline x86-64 (the same value for every x: the
+/// 1.5 * 2^52 rounding trick below 2^51 in magnitude, where it is exact; the library beyond).
+#[inline(always)]
+fn ceil_inline(x: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if x.is_nan() || x.abs() >= (1u64 << 51) as f64 {
+        return x.ceil();
+    }
+    let r = (x + MAGIC) - MAGIC;
+    // r is x rounded to nearest; a zero result takes x's sign, as ceil's (-0.3 gives -0.0).
+    if r < x {
+        if r == -1.0 {
+            -0.0
+        } else {
+            r + 1.0
+        }
+    } else if r == 0.0 {
+        0.0f64.copysign(x)
+    } else {
+        r
+    }
+}
+
 /// Samples per voxel edge used to spread a segment over the voxels it crosses.
 const SPLAT_SAMPLES_PER_CELL: f64 = 1.0;
 
 /// Adds the lanes `v` to the eight voxels around the continuous voxel coordinates `c`, with
 /// trilinear weights (voxels outside the grid are skipped).
+///
+/// The values are those of the plain form kept in the tests (`splat_point8_plain`), bit for
+/// bit: the same floor, weights `(wx wy) wz` in f64 rounded to f32, and one add per voxel (so
+/// the order of the corners changes no sum). Cheaper: the floor and the voxel indices come from
+/// the 1.5 * 2^52 rounding trick (no float-to-int conversions, whose saturating forms cost
+/// branches), the weights of a row pair are formed once, and the two voxels of a row are
+/// neighbours in memory.
 #[inline(always)]
 fn splat_point8(l: &GridLayout, grid: &mut [Moments8], c: DVec3, v: &[f32; 8]) {
+    // The trick is exact for |x| < 2^51; beyond (far outside any grid), or NaN, the plain form.
+    const LIM: f64 = (1u64 << 50) as f64;
+    if !(c.x.abs() < LIM && c.y.abs() < LIM && c.z.abs() < LIM) {
+        return splat_point8_plain(l, grid, c, v);
+    }
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    // floor(x) as a float and an integer: x + MAGIC lies in [2^52, 2^53), where the ulp is 1,
+    // so it is MAGIC plus x rounded to nearest, exactly, and its bits are MAGIC's plus that.
+    let fl = |x: f64| -> (f64, i64) {
+        let t = x + MAGIC;
+        let (r, k) = (t - MAGIC, t.to_bits() as i64 - MAGIC.to_bits() as i64);
+        if r > x {
+            (r - 1.0, k - 1)
+        } else {
+            (r, k)
+        }
+    };
+    let ((bx, ix), (by, iy), (bz, iz)) = (fl(c.x), fl(c.y), fl(c.z));
+    let (fx, fy, fz) = (c.x - bx, c.y - by, c.z - bz);
+    let (wx, wy, wz) = ([1.0 - fx, fx], [1.0 - fy, fy], [1.0 - fz, fz]);
+    let (d0, d1, d2) = (l.dims[0] as i64, l.dims[1] as i64, l.dims[2] as i64);
+    if ix >= 0 && iy >= 0 && iz >= 0 && ix + 1 < d0 && iy + 1 < d1 && iz + 1 < d2 {
+        let (sy, sz) = (l.dims[0], l.dims[0] * l.dims[1]);
+        let i0 = ((iz * d1 + iy) * d0 + ix) as usize;
+        let wxy = [[wx[0] * wy[0], wx[1] * wy[0]], [wx[0] * wy[1], wx[1] * wy[1]]];
+        for (dk, &wzk) in wz.iter().enumerate() {
+            for (dj, w2) in wxy.iter().enumerate() {
+                let row = i0 + dk * sz + dj * sy;
+                let (w0, w1) = ((w2[0] * wzk) as f32, (w2[1] * wzk) as f32);
+                let pair = &mut grid[row..row + 2];
+                for (a, b) in pair[0].0.iter_mut().zip(v) {
+                    *a += w0 * b;
+                }
+                for (a, b) in pair[1].0.iter_mut().zip(v) {
+                    *a += w1 * b;
+                }
+            }
+        }
+        return;
+    }
+    for (dk, &wzk) in wz.iter().enumerate() {
+        for (dj, &wyj) in wy.iter().enumerate() {
+            for (di, &wxi) in wx.iter().enumerate() {
+                let (i, j, k) = (ix + di as i64, iy + dj as i64, iz + dk as i64);
+                if i < 0 || j < 0 || k < 0 || i >= d0 || j >= d1 || k >= d2 {
+                    continue;
+                }
+                let w = (wxi * wyj * wzk) as f32;
+                let cell = &mut grid[((k * d1 + j) * d0 + i) as usize].0;
+                for (a, b) in cell.iter_mut().zip(v) {
+                    *a += w * b;
+                }
+            }
+        }
+    }
+}
+
+/// [`splat_point8`] in its plain form (before session 5): the reference of the tests, and the
+/// fallback for coordinates beyond the rounding trick's range.
+#[inline(never)]
+fn splat_point8_plain(l: &GridLayout, grid: &mut [Moments8], c: DVec3, v: &[f32; 8]) {
     // floor without the libm call it is on baseline x86-64 (same value for |c| < 2^63).
     let fl = |x: f64| {
         let t = x as i64 as f64;
@@ -464,50 +594,87 @@ fn sweep_steps(l: &GridLayout, w: DVec3) -> Option<SweepSteps> {
     Some(SweepSteps { axis: a, b, c, delta, db: db as i64, dc: dc as i64, tb: ob - db, tc: oc - dc })
 }
 
-/// As the module says, over the voxels of `region` only (the rest stay 0); `region` must run
-/// to the upstream end of the sweep axis (as [`GridLayout::upstream_box`] does).
-fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox) -> Vec<f32> {
-    let mut n = vec![0f32; l.voxel_count()];
-    let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return n };
+/// As the module says, over the voxels of `region` only, returning the values in `needed`
+/// (which `region` must hold; x fastest); `region` must run to the upstream end of the sweep
+/// axis (as [`GridLayout::upstream_box`] does), and voxels outside it count as empty.
+///
+/// Layer by layer: sigma and n of the previous layer only are kept, in buffers with two empty
+/// voxels of padding on each side, so that the taps need no bounds tests (a tap outside the
+/// region reads 0, as an empty voxel; adding 0 changes no sum) and the rows run contiguously.
+/// The arithmetic per voxel is the plain form's of the tests (`sweep_plain`), bit for bit.
+fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<f32> {
+    let l = &m.layout;
+    let ext = |bx: &VoxelBox, ax: usize| bx.hi[ax] + 1 - bx.lo[ax];
+    let mut out = vec![0f32; ext(&needed, 0) * ext(&needed, 1) * ext(&needed, 2)];
+    let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return out };
     let stride = [1usize, l.dims[0], l.dims[0] * l.dims[1]];
-    let (sa, sb, sc) = (stride[a], stride[b], stride[c]);
-    let (nb, nc) = (l.dims[b] as i64, l.dims[c] as i64);
+    let (nb, nc) = (ext(&region, b), ext(&region, c));
+    const PAD: usize = 2;
+    let wd = nb + 2 * PAD;
+    let size = wd * (nc + 2 * PAD);
+    let (mut n_prev, mut s_prev, mut n_cur, mut s_cur) = (vec![0f32; size], vec![0f32; size], vec![0f32; size], vec![0f32; size]);
     // The upstream point of voxel (ib, ic) is (ib + ob, ic + oc) in the previous layer: the
-    // same integer offsets and bilinear weights for every voxel of the sweep.
+    // same offsets and bilinear weights for every voxel (db, dc in -1..=1, so PAD = 2 holds
+    // every tap).
     let taps = [(0i64, 0i64, (1.0 - tb) * (1.0 - tc)), (1, 0, tb * (1.0 - tc)), (0, 1, (1.0 - tb) * tc), (1, 1, tb * tc)];
-    // Upstream is the +a end when w points to +a.
+    let off = taps.map(|(xb, xc, _)| (PAD as i64 + dc + xc) * wd as i64 + PAD as i64 + db + xb).map(|o| o as usize);
+    let wt = taps.map(|t| t.2);
     let (a0, a1) = (region.lo[a], region.hi[a]);
     let layers: Vec<usize> = if w[a] > 0.0 { (a0..=a1).rev().collect() } else { (a0..=a1).collect() };
+    let half = 0.5 * delta;
+    let out_stride = [1usize, ext(&needed, 0), ext(&needed, 0) * ext(&needed, 1)];
     for (li, &ia) in layers.iter().enumerate() {
-        let base = ia * sa;
-        let prev = (li > 0).then(|| layers[li - 1] * sa);
-        for ic in region.lo[c] as i64..=region.hi[c] as i64 {
-            for ib in region.lo[b] as i64..=region.hi[b] as i64 {
-                let here = base + ic as usize * sc + ib as usize * sb;
-                let s_here = sigma[here] as f64;
-                let v = match prev {
-                    // Nothing upstream of the first (empty, padded) layer but half a step of it.
-                    None => 0.5 * delta * s_here,
-                    Some(pbase) => {
-                        let (mut n_up, mut s_up) = (0.0, 0.0);
-                        for &(xb, xc, wt) in &taps {
-                            let (jb, jc) = (ib + db + xb, ic + dc + xc);
-                            // Outside the layer is empty.
-                            if wt == 0.0 || jb < 0 || jc < 0 || jb >= nb || jc >= nc {
-                                continue;
-                            }
-                            let q = pbase + jc as usize * sc + jb as usize * sb;
-                            n_up += wt * n[q] as f64;
-                            s_up += wt * sigma[q] as f64;
-                        }
-                        n_up + 0.5 * delta * (s_here + s_up)
-                    }
-                };
-                n[here] = v as f32;
+        for icl in 0..nc {
+            let row = (icl + PAD) * wd + PAD;
+            let g = ia * stride[a] + (region.lo[c] + icl) * stride[c] + region.lo[b] * stride[b];
+            for (ibl, o) in s_cur[row..row + nb].iter_mut().enumerate() {
+                *o = m.sigma_at(g + ibl * stride[b], w);
             }
         }
+        for icl in 0..nc {
+            let row = (icl + PAD) * wd + PAD;
+            if li == 0 {
+                // Nothing upstream of the first (empty, padded) layer but half a step of it.
+                for (o, &s) in n_cur[row..row + nb].iter_mut().zip(&s_cur[row..row + nb]) {
+                    *o = (half * s as f64) as f32;
+                }
+                continue;
+            }
+            // Row of the previous layer each tap reads (tap offset minus the interior origin).
+            let (q0, q1, q2, q3) = (row + off[0] - PAD * wd - PAD, row + off[1] - PAD * wd - PAD, row + off[2] - PAD * wd - PAD, row + off[3] - PAD * wd - PAD);
+            let (n0, n1, n2, n3) = (&n_prev[q0..q0 + nb], &n_prev[q1..q1 + nb], &n_prev[q2..q2 + nb], &n_prev[q3..q3 + nb]);
+            let (s0, s1, s2, s3) = (&s_prev[q0..q0 + nb], &s_prev[q1..q1 + nb], &s_prev[q2..q2 + nb], &s_prev[q3..q3 + nb]);
+            let here = &s_cur[row..row + nb];
+            // Zipped slices of one length: no bounds tests in the loop.
+            let taps_n = n0.iter().zip(n1).zip(n2).zip(n3);
+            let taps_s = s0.iter().zip(s1).zip(s2).zip(s3);
+            for ((o, &h), ((((&a0, &a1), &a2), &a3), (((&b0, &b1), &b2), &b3))) in n_cur[row..row + nb].iter_mut().zip(here).zip(taps_n.zip(taps_s)) {
+                let mut n_up = 0.0;
+                let mut s_up = 0.0;
+                n_up += wt[0] * a0 as f64;
+                s_up += wt[0] * b0 as f64;
+                n_up += wt[1] * a1 as f64;
+                s_up += wt[1] * b1 as f64;
+                n_up += wt[2] * a2 as f64;
+                s_up += wt[2] * b2 as f64;
+                n_up += wt[3] * a3 as f64;
+                s_up += wt[3] * b3 as f64;
+                *o = (n_up + half * (h as f64 + s_up)) as f32;
+            }
+        }
+        if (needed.lo[a]..=needed.hi[a]).contains(&ia) {
+            for ic in needed.lo[c]..=needed.hi[c] {
+                let row = (ic - region.lo[c] + PAD) * wd + PAD - region.lo[b];
+                let o = (ia - needed.lo[a]) * out_stride[a] + (ic - needed.lo[c]) * out_stride[c];
+                for ib in needed.lo[b]..=needed.hi[b] {
+                    out[o + (ib - needed.lo[b]) * out_stride[b]] = n_cur[row + ib];
+                }
+            }
+        }
+        std::mem::swap(&mut n_prev, &mut n_cur);
+        std::mem::swap(&mut s_prev, &mut s_cur);
     }
-    n
+    out
 }
 
 #[cfg(test)]
@@ -529,6 +696,194 @@ mod tests {
             g.push_strand(&pts, &t, 0.004);
         }
         g
+    }
+
+    /// The sigma of every voxel of `region` as it was computed before session 5 (the rest 0).
+    fn sigma_plain(m: &FibreMoments, w: DVec3, region: VoxelBox) -> Vec<f32> {
+        let l = &m.layout;
+        let mut out = vec![0f32; l.voxel_count()];
+        for k in region.lo[2]..=region.hi[2] {
+            for j in region.lo[1]..=region.hi[1] {
+                for i in region.lo[0]..=region.hi[0] {
+                    let idx = l.index(i, j, k);
+                    let v = &m.data[idx].0;
+                    let rho = v[0] as f64;
+                    if rho <= 0.0 {
+                        continue;
+                    }
+                    let q = v[1] as f64 * w.x * w.x
+                        + v[2] as f64 * w.y * w.y
+                        + v[3] as f64 * w.z * w.z
+                        + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
+                    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+                    out[idx] = (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32;
+                }
+            }
+        }
+        out
+    }
+
+
+    /// The sweep as it was before session 5: over the whole grid's storage, with bounds tests
+    /// per tap (the reference of the padded layer-by-layer `sweep`).
+    fn sweep_plain(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox) -> Vec<f32> {
+        let mut n = vec![0f32; l.voxel_count()];
+        let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return n };
+        let stride = [1usize, l.dims[0], l.dims[0] * l.dims[1]];
+        let (sa, sb, sc) = (stride[a], stride[b], stride[c]);
+        let (nb, nc) = (l.dims[b] as i64, l.dims[c] as i64);
+        // The upstream point of voxel (ib, ic) is (ib + ob, ic + oc) in the previous layer: the
+        // same integer offsets and bilinear weights for every voxel of the sweep.
+        let taps = [(0i64, 0i64, (1.0 - tb) * (1.0 - tc)), (1, 0, tb * (1.0 - tc)), (0, 1, (1.0 - tb) * tc), (1, 1, tb * tc)];
+        // Upstream is the +a end when w points to +a.
+        let (a0, a1) = (region.lo[a], region.hi[a]);
+        let layers: Vec<usize> = if w[a] > 0.0 { (a0..=a1).rev().collect() } else { (a0..=a1).collect() };
+        for (li, &ia) in layers.iter().enumerate() {
+            let base = ia * sa;
+            let prev = (li > 0).then(|| layers[li - 1] * sa);
+            for ic in region.lo[c] as i64..=region.hi[c] as i64 {
+                for ib in region.lo[b] as i64..=region.hi[b] as i64 {
+                    let here = base + ic as usize * sc + ib as usize * sb;
+                    let s_here = sigma[here] as f64;
+                    let v = match prev {
+                        // Nothing upstream of the first (empty, padded) layer but half a step of it.
+                        None => 0.5 * delta * s_here,
+                        Some(pbase) => {
+                            let (mut n_up, mut s_up) = (0.0, 0.0);
+                            for &(xb, xc, wt) in &taps {
+                                let (jb, jc) = (ib + db + xb, ic + dc + xc);
+                                // Outside the layer is empty.
+                                if wt == 0.0 || jb < 0 || jc < 0 || jb >= nb || jc >= nc {
+                                    continue;
+                                }
+                                let q = pbase + jc as usize * sc + jb as usize * sb;
+                                n_up += wt * n[q] as f64;
+                                s_up += wt * sigma[q] as f64;
+                            }
+                            n_up + 0.5 * delta * (s_here + s_up)
+                        }
+                    };
+                    n[here] = v as f32;
+                }
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn the_padded_sweep_equals_the_plain_sweep_bit_for_bit() {
+        // The layer-by-layer sweep with padded buffers against the earlier form (whole-grid
+        // storage, bounds tests per tap), for the whole grid and for a restricted box, toward
+        // steep, grazing, axis-parallel and voxel-diagonal directions (offsets of exactly one
+        // voxel sideways) of both signs.
+        let g = slab(600, 11);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let m = FibreMoments::build(&g, layout);
+        let c = layout.cell;
+        let mut dirs = vec![DVec3::X, -DVec3::Y, DVec3::Z, -DVec3::Z, DVec3::new(c.x, c.y, 0.0), DVec3::new(-c.x, 0.0, c.z), DVec3::new(c.x, -c.y, c.z)];
+        let mut rng = Rng::new(12, 0);
+        for _ in 0..12 {
+            dirs.push(crate::sampling::uniform_sphere(rng.uniform(), rng.uniform()));
+        }
+        let full = layout.full_box();
+        let small = layout.lookup_box(DVec3::new(0.8, -0.2, -0.6), DVec3::new(1.1, 0.1, -0.3));
+        let mut nonzero = 0;
+        for w in dirs {
+            let w = w.normalize();
+            for needed in [full, small] {
+                let region = layout.upstream_box(needed, w);
+                let plain = sweep_plain(&layout, &sigma_plain(&m, w, region), w, region);
+                let fast = sweep(&m, w, region, needed);
+                let mut i = 0;
+                for k in needed.lo[2]..=needed.hi[2] {
+                    for j in needed.lo[1]..=needed.hi[1] {
+                        for x in needed.lo[0]..=needed.hi[0] {
+                            let p = plain[layout.index(x, j, k)];
+                            assert_eq!(fast[i].to_bits(), p.to_bits(), "w {w} voxel ({x}, {j}, {k}): {} vs {p}", fast[i]);
+                            nonzero += (p > 0.0) as usize;
+                            i += 1;
+                        }
+                    }
+                }
+                assert_eq!(i, fast.len());
+            }
+        }
+        assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
+    }
+
+    #[test]
+    fn inline_ceil_equals_the_library_ceil() {
+        let mut rng = Rng::new(13, 0);
+        let mut xs = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 0.7, -0.7, 2.5, -2.5, 1e-300, -1e-300, 4503599627370495.5, 2f64.powi(51), -(2f64.powi(51)), 1e300, f64::INFINITY, f64::NEG_INFINITY];
+        for _ in 0..20_000 {
+            let e = (rng.uniform() * 60.0 - 20.0).exp2();
+            xs.push((rng.uniform() - 0.5) * e);
+            xs.push((rng.uniform() * 40.0).round() + if rng.uniform() < 0.5 { 0.0 } else { 0.5 });
+        }
+        for x in xs {
+            assert_eq!(ceil_inline(x).to_bits(), x.ceil().to_bits(), "x = {x:e}");
+        }
+        assert!(ceil_inline(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_splat_equals_its_plain_form_bit_for_bit() {
+        // Random points inside, at the edges of and outside a small grid, including integer
+        // and half-integer coordinates and negative zero: the same sums in every lane.
+        let g = slab(20, 3);
+        let l = GridLayout::fit(&g, 2_000, 8).unwrap();
+        let (mut a, mut b) = (vec![Moments8::default(); l.voxel_count()], vec![Moments8::default(); l.voxel_count()]);
+        let mut rng = Rng::new(14, 0);
+        let d = DVec3::new(l.dims[0] as f64, l.dims[1] as f64, l.dims[2] as f64);
+        for n in 0..50_000 {
+            let mut c = DVec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * (d + 4.0) - 2.0;
+            if n % 7 == 0 {
+                c = (c * 2.0).round() * 0.5;
+            }
+            if n % 11 == 0 {
+                c.x = -0.0;
+            }
+            let v = [0, 1, 2, 3, 4, 5, 6, 7].map(|i| if i == 7 { 0.0 } else { (rng.uniform() - 0.3) as f32 });
+            splat_point8(&l, &mut a, c, &v);
+            splat_point8_plain(&l, &mut b, c, &v);
+        }
+        for p in [DVec3::splat(1e17), DVec3::new(-3e15, 1.0, 1.0)] {
+            splat_point8(&l, &mut a, p, &[1.0; 8]);
+            splat_point8_plain(&l, &mut b, p, &[1.0; 8]);
+        }
+        let mut touched = 0;
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits));
+            touched += (x.0[0] != 0.0) as usize;
+        }
+        assert!(touched * 10 > l.voxel_count() * 9, "{touched} of {}", l.voxel_count());
+    }
+
+    #[test]
+    fn strand_bounds_equal_the_geometry_bounds_bit_for_bit() {
+        let mut g = slab(300, 21);
+        // Radii that round differently against the coordinates, a one-point strand, an empty one.
+        g.push_strand(&[DVec3::new(0.1, 0.2, 0.3)], &[0.0], 1.0 / 3.0);
+        g.push_strand(&[], &[], 0.5);
+        g.push_strand(&[DVec3::new(-7.0, 1e-3, 2.5), DVec3::new(3.3, -0.1, 1.0 / 7.0)], &[0.0, 1.0], 0.0123456789);
+        let (a, b) = (strand_bounds(&g).unwrap(), g.bounds().unwrap());
+        assert_eq!([a.0.to_array(), a.1.to_array()].map(|v| v.map(f64::to_bits)), [b.0.to_array(), b.1.to_array()].map(|v| v.map(f64::to_bits)));
+        assert!(strand_bounds(&FiberGeometry::new()).is_none());
+    }
+
+    #[test]
+    fn the_avx_splat_equals_the_baseline_splat_bit_for_bit() {
+        // (Where the CPU lacks AVX both runs take the baseline path and the test is trivial.)
+        let g = slab(400, 22);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let region = layout.lookup_box(DVec3::new(0.3, -0.6, -0.9), DVec3::new(1.6, 0.7, -0.1));
+        let (a, b) = (FibreMoments::build_in_with(&g, layout, region, true), FibreMoments::build_in_with(&g, layout, region, false));
+        let mut nonzero = 0;
+        for (x, y) in a.data.iter().zip(&b.data) {
+            assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits));
+            nonzero += (x.0[0] > 0.0) as usize;
+        }
+        assert!(nonzero > 1000, "{nonzero}");
     }
 
     #[test]
