@@ -57,7 +57,7 @@ use crate::camera::Camera;
 use crate::density::{DensityGrids, FibreMoments, GridLayout};
 use crate::image_io::Image;
 use crate::light::DirectionalLight;
-use crate::sampling::{exp_neg, fibonacci_sphere, pixel_sample, Rng};
+use crate::sampling::{asin_fast, exp_neg, fibonacci_sphere, pixel_sample, Rng};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -956,7 +956,8 @@ fn ambient_n<const N: usize>(scene: &RenderScene, settings: &RenderSettings, gri
         // cos^2 of theta_d = (theta_o - theta_j)/2, by the half-angle identity.
         let cos2_td = 0.5 * (1.0 + cos_o * cos_j + sin_o * sin_j);
         geo[j] = cos_j / cos2_td.max(1e-6);
-        let theta = sin_j.asin();
+        // (2e-8 rad: the weights are Gaussians of variance >= the direction set's spacing.)
+        let theta = asin_fast(sin_j);
         back[j] = d.dot(wo_perp) >= 0.0;
         let (mu, inv) = if back[j] { (mu_b, ib) } else { (mu_f, if_) };
         let m = ms[j];
@@ -1254,8 +1255,10 @@ mod tests {
         eprintln!("restructured ambient vs per-channel formula: {checked} cases, worst relative difference {worst:.2e}");
         assert!(checked > 1000, "{checked}");
         // exp_neg's own relative error (2.1e-10) is in both; the restructuring only reorders
-        // sums and takes 1 - e^{-m} from the series or 1 - exp_neg(-m) instead of expm1.
-        assert!(worst < 1e-10, "{worst:e}");
+        // sums and takes 1 - e^{-m} from the series or 1 - exp_neg(-m) instead of expm1, and
+        // takes the directions' inclinations from asin_fast (within 2e-8 rad: the Gaussian
+        // weights' exponents move by at most 2e-8 x 2 pi x 0.64, under 1e-7 relative).
+        assert!(worst < 1e-6, "{worst:e}");
     }
 
     #[test]

@@ -170,6 +170,23 @@ pub fn exp_neg(x: f64) -> f64 {
     }
 }
 
+/// arcsin(x) for x in [-1, 1] within 2e-8 rad (Abramowitz & Stegun 4.4.46: arcsin x =
+/// pi/2 - sqrt(1 - x) (a0 + a1 x + ... + a7 x^7) for 0 <= x <= 1, odd symmetry below), about
+/// a third of the library's cost and branch-light, for weights that are smooth in the angle
+/// (the ambient term's longitudinal Gaussians) where 2e-8 rad is far below what they resolve.
+/// Arguments outside [-1, 1] are clamped (rounding of a dot product of unit vectors).
+#[inline(always)]
+pub fn asin_fast(x: f64) -> f64 {
+    const A: [f64; 8] = [1.570_796_305_0, -0.214_598_801_6, 0.088_978_987_4, -0.050_174_304_6, 0.030_891_881_0, -0.017_088_125_6, 0.006_670_090_1, -0.001_262_491_1];
+    let a = x.abs().min(1.0);
+    let mut p = A[7];
+    for &c in A[..7].iter().rev() {
+        p = c + a * p;
+    }
+    let r = std::f64::consts::FRAC_PI_2 - (1.0 - a).sqrt() * p;
+    r.copysign(x)
+}
+
 /// An orthonormal pair (b1, b2) perpendicular to the unit vector `n` (Duff et al. 2017).
 pub fn orthonormal_basis(n: DVec3) -> (DVec3, DVec3) {
     let sign = 1f64.copysign(n.z);
@@ -325,6 +342,22 @@ mod tests {
         assert_eq!(exp_neg(0.0), 1.0);
         assert_eq!(exp_neg(-800.0), 0.0);
         assert_eq!(exp_neg(f64::NAN), 0.0);
+    }
+
+    #[test]
+    fn asin_fast_is_within_its_bound_and_odd() {
+        let mut worst = 0.0f64;
+        for i in 0..=200_000 {
+            let x = -1.0 + 2.0 * i as f64 / 200_000.0;
+            let (a, b) = (asin_fast(x), x.asin());
+            worst = worst.max((a - b).abs());
+            assert_eq!(asin_fast(-x), -a, "odd at {x}");
+        }
+        assert!(worst < 2.5e-8, "{worst:e}");
+        // The ends and the clamp.
+        assert!((asin_fast(1.0) - std::f64::consts::FRAC_PI_2).abs() < 1e-8);
+        assert_eq!(asin_fast(1.0 + 1e-12), asin_fast(1.0));
+        assert!(asin_fast(0.0).abs() < 2.5e-8);
     }
 
     #[test]
