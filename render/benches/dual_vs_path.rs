@@ -130,6 +130,7 @@ fn main() {
     let mut repeat_below = 10.0f64;
     let mut ref_cache: Option<PathBuf> = None;
     let mut ref_only = false;
+    let mut ambient_dirs: Option<usize> = None;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -146,6 +147,7 @@ fn main() {
             "--repeats" => repeats = v.parse::<u32>().expect("--repeats N").max(1),
             "--repeat-below" => repeat_below = v.parse().expect("--repeat-below CPU_SECONDS"),
             "--ref-cache" => ref_cache = Some(PathBuf::from(&v)),
+            "--ambient-directions" => ambient_dirs = Some(v.parse().expect("--ambient-directions N")),
             "--ref-only" => {
                 // With --ref-cache: make (or check) the cached reference, nothing else.
                 ref_only = true;
@@ -184,6 +186,10 @@ fn main() {
     let t0 = Instant::now();
     let (scene, mut base, info) = sf.build(&ov).unwrap_or_else(|e| panic!("{e}"));
     base.seed = seed;
+    if let Some(k) = ambient_dirs {
+        // Dual's ambient estimate only (the path tracer samples the environment itself).
+        base.ambient_directions = k;
+    }
     println!(
         "scene {} ({} strands, {} segments) built in {:.2} s; {size} x {size} px, ortho_scale {ortho} mm; regions {:?}",
         scene_path.display(),
