@@ -25,6 +25,9 @@
 //! (default 3) and keep the least CPU and wall time (the image is the same: same seed).
 //! Also printed: the CPU time each mode needs for exactly 2, interpolated between the ladder's
 //! rows either side (log time linear in log error), and the speed-up at that equal error.
+//! The rows that decide the figures (per mode and reading, the first within 2 and the row
+//! before it) are timed again `--retime` rounds (default 2) after the ladder, path and dual
+//! alternating, and keep the least time: the host's speed drifts over minutes.
 //! `--dual-only` skips path tracing (iteration; the reference is then a dual render), and
 //! `--conv-spp N` sets the converged dual's samples (256). `--ref-cache FILE` keeps the path
 //! reference (image and coverage, f64, bit for bit) in FILE with the parameters it was made
@@ -131,6 +134,7 @@ fn main() {
     let mut ref_cache: Option<PathBuf> = None;
     let mut ref_only = false;
     let mut ambient_dirs: Option<usize> = None;
+    let mut retime = 2u32;
     let args: Vec<String> = std::env::args().collect();
     let mut i = 1;
     while i < args.len() {
@@ -148,6 +152,7 @@ fn main() {
             "--repeat-below" => repeat_below = v.parse().expect("--repeat-below CPU_SECONDS"),
             "--ref-cache" => ref_cache = Some(PathBuf::from(&v)),
             "--ambient-directions" => ambient_dirs = Some(v.parse().expect("--ambient-directions N")),
+            "--retime" => retime = v.parse().expect("--retime ROUNDS"),
             "--ref-only" => {
                 // With --ref-cache: make (or check) the cached reference, nothing else.
                 ref_only = true;
@@ -265,6 +270,36 @@ fn main() {
             println!("| {} | {spp} | {:.2} | {:.2} | {e_own:.2} | {m_own:.2} | {e_ref:.2} | {m_ref:.2} |", mode.name(), r.cpu, r.wall);
             rows.push((mode, spp, r.cpu, r.wall, e_own, e_ref));
         }
+    }
+    // The host's speed drifts (by up to 2x over minutes on the shared 2-core machine), and the
+    // ladder times the dual rows minutes before the path rows: the rows that decide the figures
+    // below (for each mode and reading, the first within 2 and the one before it) are timed
+    // again `--retime` rounds (default 2), path and dual alternating, keeping the least.
+    let mut deciding: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for (m, mode) in [Mode::Path, Mode::Dual].into_iter().enumerate() {
+        let readings: &[fn(&Row) -> f64] = if mode == Mode::Path { &[|r| r.4] } else { &[|r| r.4, |r| r.5] };
+        for err in readings {
+            let idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].0 == mode).collect();
+            if let Some(k) = idx.iter().position(|&i| err(&rows[i]) <= 2.0) {
+                for &i in &idx[k.saturating_sub(1)..=k] {
+                    if !deciding[m].contains(&i) {
+                        deciding[m].push(i);
+                    }
+                }
+            }
+        }
+    }
+    let order: Vec<usize> = (0..deciding[0].len().max(deciding[1].len())).flat_map(|k| [deciding[0].get(k), deciding[1].get(k)]).flatten().copied().collect();
+    for _ in 0..retime {
+        for &i in &order {
+            let r = run(&scene, &base, rows[i].0, rows[i].1);
+            rows[i].2 = rows[i].2.min(r.cpu);
+            rows[i].3 = rows[i].3.min(r.wall);
+        }
+    }
+    if retime > 0 && !order.is_empty() {
+        println!();
+        println!("re-timed ({retime} more rounds, alternating): {}", order.iter().map(|&i| format!("{} {} spp {:.2} s CPU", rows[i].0.name(), rows[i].1, rows[i].2)).collect::<Vec<_>>().join("; "));
     }
     let (e_bias, m_bias) = errors(&dual_ref.out.image, &reference.out.image, &mask);
     println!();
