@@ -171,9 +171,10 @@ pub fn exp_neg(x: f64) -> f64 {
 }
 
 /// arcsin(x) for x in [-1, 1] within 2e-8 rad (Abramowitz & Stegun 4.4.46: arcsin x =
-/// pi/2 - sqrt(1 - x) (a0 + a1 x + ... + a7 x^7) for 0 <= x <= 1, odd symmetry below), about
-/// a third of the library's cost and branch-light, for weights that are smooth in the angle
-/// (the ambient term's longitudinal Gaussians) where 2e-8 rad is far below what they resolve.
+/// pi/2 - sqrt(1 - x) (a0 + a1 x + ... + a7 x^7) for 0 <= x <= 1, odd symmetry below): one
+/// square root and a polynomial instead of the library call, for weights that are smooth in the
+/// angle (the ambient term's longitudinal Gaussians, 0.81 -> 0.73 us an evaluation with it)
+/// where 2e-8 rad is far below what they resolve.
 /// Arguments outside [-1, 1] are clamped (rounding of a dot product of unit vectors).
 #[inline(always)]
 pub fn asin_fast(x: f64) -> f64 {
