@@ -3,12 +3,12 @@
 //! Stages (each timed, printed by `melanin fit --verbose`): region pixels, orientation and
 //! binning, tables of the surrogate, (light search,) optimisation, uncertainty, quality.
 use crate::binning::{depth_scales, needed_bins, observations, region_geometry, t_bins, BinSpec, RegionGeometry};
-use crate::objective::{knot_ts, ExposureModel, Layout, Objective, Physical, AMBIENT_PRIOR};
+use crate::objective::{knot_ts, ExposureModel, Layout, Objective, Observation, Physical, AMBIENT_PRIOR};
 use crate::photo::Photo;
-use crate::solver::{solve, solve_with, FitOptions};
+use crate::solver::{lbfgs, solve, solve_with, FitOptions, MAX_ITERS};
 use crate::spec::{region_pixels, DEFAULT_DEPTH, Ambient, Depth, Exposure, FitSpec, Light, SpecError, Specular};
 use crate::surrogate::{build_ambient, build_tables_with_ambient, depth_weights, PixelPhysics, SurrogateConfig, Tables};
-use crate::uncertainty::{gauss_newton, rho_std};
+use crate::uncertainty::{gauss_newton, mixture_rms, profile_weights, rho_std};
 use glam::DVec3;
 use std::time::Instant;
 
@@ -277,12 +277,15 @@ pub fn run_fit_with(
     stage("surrogate tables (light)", &mut t, &mut times);
 
     progress("optimise");
+    // The conditional fits of the ambient quadrature need the observations before the depth
+    // layers are merged.
+    let obs_layers = if layout.ambient.is_some() { obs.clone() } else { Vec::new() };
     let mut obj = Objective::new(obs, &tables, layout.clone(), exposure_model, depth0, ambient0, specular0);
     if depth_law {
         obj.set_depth_scales(depth_scales(&prep.bins, &tables));
     }
-    let sol = solve_with(&obj, &base_for(&obj), false, opts);
-    let ph = obj.physical(&sol.params);
+    let mut sol = solve_with(&obj, &base_for(&obj), false, opts);
+    let mut ph = obj.physical(&sol.params);
     let random_starts: Vec<StartEnd> = sol
         .random
         .iter()
@@ -298,15 +301,41 @@ pub fn run_fit_with(
     );
 
     progress("uncertainty");
-    let unc = gauss_newton(&obj, &sol.params);
+    let mut unc = gauss_newton(&obj, &sol.params);
+    // A fitted ambient: its std is taken over its profile (see [`ambient_marginal`]), not the
+    // linearisation at the optimum.
+    let marginal = layout.ambient.map(|ia| {
+        let base = base_for(&obj);
+        let m = ambient_marginal(&obj, &obs_layers, &base, &sol.params, sol.cost, unc.noise * unc.noise, unc.std_q[ia]);
+        if let Some((p, c)) = &m.better {
+            // A conditional fit found a lower cost than the solver's starts: that is the answer
+            // (the solver returns the best point it finds), polished with the ambient free.
+            let (q, d, it) = lbfgs(&obj, p.clone(), MAX_ITERS);
+            let (p, c) = if d <= *c { (q, d) } else { (p.clone(), *c) };
+            sol.params = p;
+            sol.cost = c;
+            sol.iterations += it;
+            ph = obj.physical(&sol.params);
+            unc = gauss_newton(&obj, &sol.params);
+        }
+        m
+    });
     let ts = knot_ts(spec.knots);
     let mut regions = Vec::new();
     for (r, reg) in spec.regions.iter().enumerate() {
         let mut std_e = Vec::new();
         let mut std_p = Vec::new();
         for k in 0..spec.knots {
-            std_e.push(rho_std(ph.rho_e[r][k], unc.std_q[layout.knot(r, false, k)]));
-            std_p.push(rho_std(ph.rho_p[r][k], unc.std_q[layout.knot(r, true, k)]));
+            match &marginal {
+                Some(m) => {
+                    std_e.push(m.rho_rms(ph.rho_e[r][k], |n| (n.rho_e[r][k], n.std_e[r][k])));
+                    std_p.push(m.rho_rms(ph.rho_p[r][k], |n| (n.rho_p[r][k], n.std_p[r][k])));
+                }
+                None => {
+                    std_e.push(rho_std(ph.rho_e[r][k], unc.std_q[layout.knot(r, false, k)]));
+                    std_p.push(rho_std(ph.rho_p[r][k], unc.std_q[layout.knot(r, true, k)]));
+                }
+            }
         }
         let g = &prep.geometry[r];
         regions.push(RegionResult {
@@ -356,7 +385,7 @@ pub fn run_fit_with(
         ));
     }
     let exposure_rel_std = layout.exposure.map(|i| unc.std_q[i]).unwrap_or(0.0);
-    let ambient_log_std = layout.ambient.map(|i| unc.std_q[i]).unwrap_or(0.0);
+    let ambient_log_std = marginal.as_ref().map(|m| m.log_ambient_rms(ph.ambient)).unwrap_or(0.0);
     // The ambient level is pinned only where the scene shows light that the key light cannot
     // explain (shadowed hair, several strand directions, a card AND a given exposure); a flat
     // swatch under one light mostly leaves it to its prior. Say so when the data did not
@@ -489,6 +518,149 @@ pub fn run_fit_with(
         noise: unc.noise,
         tables,
     })
+}
+
+/// Nodes of the ambient quadrature on each side of the optimum, and their spacing in units of
+/// the Gauss-Newton std of ln(W / E): out to 3 std (the span of a Gaussian's weight to 0.3%).
+pub const AMBIENT_NODES: usize = 12;
+pub const AMBIENT_STEP: f64 = 0.25;
+/// While the outermost node still weighs more than this (relative to the best), up to
+/// [`AMBIENT_NODES`] more nodes on that side: the profile is wider than the linearisation said.
+pub const AMBIENT_TAIL: f64 = 0.01;
+
+/// One node of the ambient quadrature: the fit with the ambient held at `log_ambient`.
+#[derive(Clone, Debug)]
+pub struct AmbientNode {
+    pub log_ambient: f64,
+    /// Its cost, the ambient's prior term included (comparable with the free fit's).
+    pub cost: f64,
+    pub rho_e: Vec<Vec<f64>>,
+    pub rho_p: Vec<Vec<f64>>,
+    /// Conditional (ambient fixed) Gauss-Newton std of rho at the knots.
+    pub std_e: Vec<Vec<f64>>,
+    pub std_p: Vec<Vec<f64>>,
+    /// Everything the node's fit found (exposure, R scale, depth with the held ambient).
+    pub physical: Physical,
+}
+
+/// The ambient's profile: the nodes and their weights.
+#[derive(Clone, Debug)]
+pub struct AmbientMarginal {
+    pub nodes: Vec<AmbientNode>,
+    pub weights: Vec<f64>,
+    /// A node whose cost is below the free fit's, as a parameter vector of the free fit's
+    /// layout, and its cost.
+    pub better: Option<(Vec<f64>, f64)>,
+}
+
+impl AmbientMarginal {
+    /// RMS error of a reported rho over the nodes (uncertainty.rs [`mixture_rms`]); `at` gives
+    /// a node's conditional (mean, std) of that knot.
+    pub fn rho_rms(&self, value: f64, at: impl Fn(&AmbientNode) -> (f64, f64)) -> f64 {
+        let v: Vec<(f64, f64, f64)> = self.nodes.iter().zip(&self.weights).map(|(n, &w)| {
+            let (m, s) = at(n);
+            (w, m, s)
+        }).collect();
+        mixture_rms(value, &v)
+    }
+    /// RMS of ln(ambient) about the reported level over the nodes.
+    pub fn log_ambient_rms(&self, ambient: f64) -> f64 {
+        let la = ambient.max(1e-300).ln();
+        self.nodes.iter().zip(&self.weights).map(|(n, w)| w * (n.log_ambient - la).powi(2)).sum::<f64>().sqrt()
+    }
+}
+
+/// The melanin's uncertainty with the ambient level integrated out over its profile instead
+/// of linearised at the optimum.
+///
+/// Why: a swatch under one light shows three colour numbers for rho_e, rho_p, the R scale and
+/// the ambient (docs/fit.md "Ambient"), so the ambient is set by its prior (a factor 10 at 1
+/// std), and over a factor 10 its effect is far from linear: it adds light in proportion to
+/// W / E, so at a low level d(pixel) / d ln(W / E) is small and the Gauss-Newton covariance
+/// at the optimum sees little of what a level at +1 std would do to the melanin. Worse, the
+/// fit at a fixed level can jump between the eumelanin and pheomelanin sides of their
+/// trade-off (two minima of nearly equal cost), which no local covariance sees. Here, on a
+/// grid of ln(W / E) around the optimum (every [`AMBIENT_STEP`] of its Gauss-Newton std, out to
+/// [`AMBIENT_NODES`] steps each side and further while the profile is still high), the fit is
+/// redone with the ambient held (the same starts as a fit with `model.ambient` given, plus a
+/// warm start from the neighbouring node), its cost (prior term included) gives the node's
+/// profile weight exp(-dC / 2 s^2), and its conditional Gauss-Newton std the spread within the
+/// node. The profile, not a Laplace marginal (which would also weigh each node by its
+/// conditional volume det(cov)^1/2): the profile does not depend on the parametrisation of
+/// rho, the volume does (rho, c = rho^2 or u give different determinants).
+pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p_free: &[f64], cost_free: f64, s2: f64, log_std: f64) -> AmbientMarginal {
+    let l = &obj.layout;
+    let cl = Layout::new(l.regions, l.knots, l.exposure.is_some(), false, l.specular.is_some(), l.depth.is_some());
+    let ph_free = obj.physical(p_free);
+    let la0 = ph_free.ambient.max(1e-300).ln();
+    let prior = |la: f64| ((la - AMBIENT_PRIOR.0.ln()) / AMBIENT_PRIOR.1).powi(2);
+    // The ambient's Gauss-Newton std is at most the prior's times the noise level; a zero or
+    // non-finite one (which the prior forbids) falls back to the prior's.
+    let sd = if log_std.is_finite() && log_std > 0.0 { log_std } else { AMBIENT_PRIOR.1 };
+    let node = |la: f64, warm: &Physical| -> (AmbientNode, Physical, f64) {
+        let a = la.exp();
+        let mut c = Objective::new(obs.to_vec(), obj.tables, cl.clone(), obj.exposure, obj.depth_fixed, a, obj.specular_fixed);
+        c.set_depth_scales(obj.depth_scale.clone());
+        let with_a = |ph: &Physical| c.physical(&c.encode(&Physical { ambient: a, ..ph.clone() }));
+        let sol = solve(&c, &with_a(base), false);
+        let (pw, cw, _) = lbfgs(&c, c.encode(&with_a(warm)), MAX_ITERS);
+        let (p, cost) = if cw < sol.cost { (pw, cw) } else { (sol.params, sol.cost) };
+        let ph = c.physical(&p);
+        let unc = gauss_newton(&c, &p);
+        let std = |pheo: bool| -> Vec<Vec<f64>> {
+            (0..l.regions)
+                .map(|r| {
+                    (0..l.knots)
+                        .map(|k| {
+                            let rho = if pheo { ph.rho_p[r][k] } else { ph.rho_e[r][k] };
+                            rho_std(rho, unc.std_q[cl.knot(r, pheo, k)])
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        let n = AmbientNode { log_ambient: la, cost: cost + prior(la), rho_e: ph.rho_e.clone(), rho_p: ph.rho_p.clone(), std_e: std(false), std_p: std(true), physical: ph.clone() };
+        (n, ph, cost)
+    };
+    // The centre is the free fit itself (its conditional optimum is where it stands).
+    let (mut centre, _, _) = node(la0, &ph_free);
+    centre.cost = centre.cost.min(cost_free);
+    let mut nodes = vec![centre];
+    for side in [-1.0, 1.0] {
+        let mut warm = ph_free.clone();
+        for k in 1..=2 * AMBIENT_NODES {
+            let la = la0 + side * k as f64 * AMBIENT_STEP * sd;
+            // Far outside any scene (ambient 1e-17 or 2e4 times the key; physical() clamps there).
+            if !(-39.0..=9.9).contains(&la) {
+                break;
+            }
+            let (n, ph, _) = node(la, &warm);
+            warm = ph;
+            let cmin = nodes.iter().map(|n| n.cost).fold(n.cost, f64::min);
+            let tail = (-(n.cost - cmin) / (2.0 * s2.max(1e-300))).exp();
+            nodes.push(n);
+            if k >= AMBIENT_NODES && tail < AMBIENT_TAIL {
+                break;
+            }
+        }
+    }
+    nodes.sort_by(|a, b| a.log_ambient.total_cmp(&b.log_ambient));
+    let weights = profile_weights(&nodes.iter().map(|n| n.cost).collect::<Vec<_>>(), s2);
+    if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
+        for (n, w) in nodes.iter().zip(&weights) {
+            eprintln!(
+                "ambient node {:.4}: cost {:.3} weight {:.3} rho_e {:.3?} +- {:.3?} rho_p {:.3?} +- {:.3?} R {:.3}",
+                n.log_ambient.exp(), n.cost, w, n.rho_e, n.std_e, n.rho_p, n.std_p, n.physical.specular
+            );
+        }
+    }
+    let best = nodes.iter().min_by(|a, b| a.cost.total_cmp(&b.cost)).expect("the centre node");
+    let better = (best.cost < cost_free - 1e-9 * cost_free.abs().max(1e-300)).then(|| {
+        let p = obj.encode(&best.physical);
+        let c = obj.cost(&p);
+        (p, c)
+    });
+    AmbientMarginal { nodes, weights, better }
 }
 
 fn prepare(spec: &FitSpec, photo: &Photo, px: &[crate::spec::RegionPixels], config: SurrogateConfig) -> Result<Prepared, FitError> {

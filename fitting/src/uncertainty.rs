@@ -96,6 +96,36 @@ pub fn rho_std(rho: f64, std_c: f64) -> f64 {
     up.max(down).min(1.0)
 }
 
+/// Normalised weights exp(-(C_j - C_min) / (2 s^2)) of nodes with costs C_j (the sum of
+/// squared residuals, priors included) under the noise level `s2` = s^2: the profile
+/// posterior of a nuisance parameter held fixed at each node, in the same units as
+/// [`gauss_newton`]'s covariance s^2 (J^T J)^-1 (a quadratic cost gives exactly its Gaussian).
+/// Non-finite costs get weight 0; all non-finite: equal weights.
+pub fn profile_weights(costs: &[f64], s2: f64) -> Vec<f64> {
+    let cmin = costs.iter().copied().filter(|c| c.is_finite()).fold(f64::INFINITY, f64::min);
+    if !cmin.is_finite() {
+        return vec![1.0 / costs.len().max(1) as f64; costs.len()];
+    }
+    let w: Vec<f64> = costs.iter().map(|&c| if c.is_finite() { (-(c - cmin) / (2.0 * s2.max(1e-300))).exp() } else { 0.0 }).collect();
+    let sum: f64 = w.iter().sum();
+    w.into_iter().map(|v| v / sum).collect()
+}
+
+/// RMS error of the reported `value` under a mixture of conditional distributions, each node
+/// (weight w_j, conditional mean mu_j, conditional std sigma_j):
+/// sqrt(sum_j w_j (sigma_j^2 + (mu_j - value)^2)) for normalised weights. It is the law of
+/// total variance (E[var | a] + var[E | a]) plus the squared offset of the reported value from
+/// the mixture's mean: the std of the error of the number actually reported. Capped at 1 (the
+/// whole range of rho).
+pub fn mixture_rms(value: f64, nodes: &[(f64, f64, f64)]) -> f64 {
+    let wsum: f64 = nodes.iter().map(|n| n.0).sum();
+    if wsum <= 0.0 || !wsum.is_finite() {
+        return 1.0;
+    }
+    let v: f64 = nodes.iter().map(|&(w, m, s)| w * (s * s + (m - value).powi(2))).sum::<f64>() / wsum;
+    v.max(0.0).sqrt().min(1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -124,5 +154,42 @@ mod tests {
         // Monotone in s_c and capped.
         assert!(rho_std(0.3, 0.02) > rho_std(0.3, 0.01));
         assert_eq!(rho_std(0.5, 100.0), 1.0);
+    }
+
+    #[test]
+    fn quadrature_of_a_linear_gaussian_nuisance_is_its_exact_marginal() {
+        // rho | a ~ N(v + b x, sc^2) with x = (ln a - ln a_map) / sigma_a and a quadratic cost
+        // x^2 in units of s^2 = 1: the marginal std is sqrt(sc^2 + b^2), which the
+        // quadrature on nodes every 0.5 std out to 3 std must reproduce (to the grid's error).
+        let (v, b, sc) = (0.1, 0.03, 0.01);
+        let xs: Vec<f64> = (-6..=6).map(|k| 0.5 * k as f64).collect();
+        let w = profile_weights(&xs.iter().map(|x| x * x).collect::<Vec<_>>(), 1.0);
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        let nodes: Vec<(f64, f64, f64)> = xs.iter().zip(&w).map(|(x, w)| (*w, v + b * x, sc)).collect();
+        let exact = (sc * sc + b * b).sqrt();
+        let got = mixture_rms(v, &nodes);
+        assert!((got - exact).abs() < 0.02 * exact, "{got} vs {exact}");
+        // A reported value off the mixture's mean adds its offset in quadrature.
+        let off = mixture_rms(v + 0.04, &nodes);
+        assert!((off - (exact * exact + 0.04f64.powi(2)).sqrt()).abs() < 0.02 * off, "{off}");
+        // A larger noise level widens the weights: a larger spread.
+        let w2 = profile_weights(&xs.iter().map(|x| x * x).collect::<Vec<_>>(), 4.0);
+        let nodes2: Vec<(f64, f64, f64)> = xs.iter().zip(&w2).map(|(x, w)| (*w, v + b * x, sc)).collect();
+        assert!(mixture_rms(v, &nodes2) > got);
+        // Non-finite costs carry no weight.
+        let w3 = profile_weights(&[0.0, f64::NAN, 2.0], 1.0);
+        assert_eq!(w3[1], 0.0);
+        assert!((w3[0] / w3[2] - 1f64.exp()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_second_branch_of_equal_cost_widens_the_std() {
+        // Two nodes of equal cost whose conditional means differ by 0.06 (two minima the data
+        // cannot tell apart): the std of either reported value covers the other branch.
+        let w = profile_weights(&[3.0, 3.0], 1.0);
+        let nodes = [(w[0], 0.12, 0.02), (w[1], 0.06, 0.02)];
+        let s = mixture_rms(0.12, &nodes);
+        assert!(s >= (0.02f64.powi(2) + 0.5 * 0.06f64.powi(2)).sqrt() - 1e-12, "{s}");
+        assert!(2.0 * s > 0.06);
     }
 }
