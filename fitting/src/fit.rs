@@ -625,9 +625,12 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
     // The centre is the free fit itself (its conditional optimum is where it stands).
     let (mut centre, _, _) = node(la0, &ph_free);
     centre.cost = centre.cost.min(cost_free);
-    let mut nodes = vec![centre];
-    for side in [-1.0, 1.0] {
+    // The two sides in parallel, each warm-started outward from the free fit; a side's tail
+    // test compares with the centre and its own nodes (the same answer on any thread count).
+    let sweep = |side: f64| -> Vec<AmbientNode> {
+        let mut out: Vec<AmbientNode> = Vec::new();
         let mut warm = ph_free.clone();
+        let mut cmin = centre.cost;
         for k in 1..=2 * AMBIENT_NODES {
             let la = la0 + side * k as f64 * AMBIENT_STEP * sd;
             // Far outside any scene (ambient 1e-17 or 2e4 times the key; physical() clamps there).
@@ -636,14 +639,19 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
             }
             let (n, ph, _) = node(la, &warm);
             warm = ph;
-            let cmin = nodes.iter().map(|n| n.cost).fold(n.cost, f64::min);
+            cmin = cmin.min(n.cost);
             let tail = (-(n.cost - cmin) / (2.0 * s2.max(1e-300))).exp();
-            nodes.push(n);
+            out.push(n);
             if k >= AMBIENT_NODES && tail < AMBIENT_TAIL {
                 break;
             }
         }
-    }
+        out
+    };
+    let (low, high) = rayon::join(|| sweep(-1.0), || sweep(1.0));
+    let mut nodes = vec![centre];
+    nodes.extend(low);
+    nodes.extend(high);
     nodes.sort_by(|a, b| a.log_ambient.total_cmp(&b.log_ambient));
     let weights = profile_weights(&nodes.iter().map(|n| n.cost).collect::<Vec<_>>(), s2);
     if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
