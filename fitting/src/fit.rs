@@ -391,11 +391,23 @@ pub fn run_fit_with(
     // swatch under one light mostly leaves it to its prior. Say so when the data did not
     // narrow the prior at least by half.
     if layout.ambient.is_some() && ambient_log_std > 0.5 * AMBIENT_PRIOR.1 {
+        // What the levels that fit about as well say about the melanin (the spread in the std).
+        let spread = marginal.as_ref().map(|m| {
+            let (lo, hi, per) = m.plausible();
+            let regs: Vec<String> = spec
+                .regions
+                .iter()
+                .zip(&per)
+                .map(|(reg, r)| format!("region \"{}\" rho_e {:.3}-{:.3}, rho_p {:.3}-{:.3}", reg.name, r[0], r[1], r[2], r[3]))
+                .collect();
+            format!("; levels {lo:.4} to {hi:.4} fit about as well (within 2 std), and over them the melanin spans {}", regs.join(", "))
+        });
         warnings.push(format!(
-            "ambient unidentified: the photo hardly constrains the ambient level; it was fitted as {:.3} of the light (x/ {:.1} at 1 std) mostly from its prior ({} x/ 10); the melanin std includes that uncertainty; give `model.ambient` if the scene's ambient-to-key ratio is known",
+            "ambient unidentified: the photo hardly constrains the ambient level; it was fitted as {:.3} of the light (x/ {:.1} at 1 std) mostly from its prior ({} x/ 10){}; the melanin std includes that uncertainty; give `model.ambient` if the scene's ambient-to-key ratio is known",
             ph.ambient,
             ambient_log_std.exp(),
-            AMBIENT_PRIOR.0
+            AMBIENT_PRIOR.0,
+            spread.unwrap_or_default()
         ));
     }
     stage("uncertainty", &mut t, &mut times);
@@ -551,6 +563,8 @@ pub struct AmbientMarginal {
     /// A node whose cost is below the free fit's, as a parameter vector of the free fit's
     /// layout, and its cost.
     pub better: Option<(Vec<f64>, f64)>,
+    /// The noise level s^2 the weights used.
+    pub s2: f64,
 }
 
 impl AmbientMarginal {
@@ -563,6 +577,29 @@ impl AmbientMarginal {
         }).collect();
         mixture_rms(value, &v)
     }
+    /// The nodes within 2 std of the best (cost within 4 s^2, as for light "auto"): their
+    /// lowest and highest ambient level, and per region the range of its knots' rho there,
+    /// [rho_e min, rho_e max, rho_p min, rho_p max].
+    pub fn plausible(&self) -> (f64, f64, Vec<[f64; 4]>) {
+        let cmin = self.nodes.iter().map(|n| n.cost).fold(f64::INFINITY, f64::min);
+        let near: Vec<&AmbientNode> = self.nodes.iter().filter(|n| n.cost - cmin < 4.0 * self.s2).collect();
+        let lo = near.iter().map(|n| n.log_ambient).fold(f64::INFINITY, f64::min).exp();
+        let hi = near.iter().map(|n| n.log_ambient).fold(f64::NEG_INFINITY, f64::max).exp();
+        let regions = self.nodes.first().map(|n| n.rho_e.len()).unwrap_or(0);
+        let per = (0..regions)
+            .map(|r| {
+                let mut v = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+                for n in &near {
+                    for (&e, &p) in n.rho_e[r].iter().zip(&n.rho_p[r]) {
+                        v = [v[0].min(e), v[1].max(e), v[2].min(p), v[3].max(p)];
+                    }
+                }
+                v
+            })
+            .collect();
+        (lo, hi, per)
+    }
+
     /// RMS of ln(ambient) about the reported level over the nodes.
     pub fn log_ambient_rms(&self, ambient: f64) -> f64 {
         let la = ambient.max(1e-300).ln();
@@ -668,7 +705,7 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
         let c = obj.cost(&p);
         (p, c)
     });
-    AmbientMarginal { nodes, weights, better }
+    AmbientMarginal { nodes, weights, better, s2 }
 }
 
 fn prepare(spec: &FitSpec, photo: &Photo, px: &[crate::spec::RegionPixels], config: SurrogateConfig) -> Result<Prepared, FitError> {
@@ -766,6 +803,11 @@ mod tests {
     /// machinery: binning, tables, solver, uncertainty; NOT a validation of the physics, which
     /// the tests on renders of `melanin render` do).
     fn round_trip_photo(rho_e: impl Fn(f64) -> f64, rho_p: impl Fn(f64) -> f64, x: f64, light: DVec3) -> Photo {
+        round_trip_photo_ambient(rho_e, rho_p, x, light, 0.03)
+    }
+
+    /// [`round_trip_photo`] with the ambient level W / E `ambient`.
+    fn round_trip_photo_ambient(rho_e: impl Fn(f64) -> f64, rho_p: impl Fn(f64) -> f64, x: f64, light: DVec3, ambient: f64) -> Photo {
         let (w, h) = (48, 200);
         let cfg = SurrogateConfig::default();
         let mut need = vec![false; cfg.angle_bins];
@@ -780,7 +822,7 @@ mod tests {
             let s = melanin_render::absorption::sigma_a_rho(rho_e(t), rho_p(t));
             let v = s.map(|sc| {
                 let l = &tabs.light[bin].as_ref().unwrap();
-                ((0..cfg.layers).map(|j| dw[j] * l[j].eval(sc)).sum::<f64>() + 0.03 * tabs.ambient.eval(sc)) * x
+                ((0..cfg.layers).map(|j| dw[j] * l[j].eval(sc)).sum::<f64>() + ambient * tabs.ambient.eval(sc)) * x
             });
             for xx in 0..w {
                 // Strand texture: mean 1 over each 4 px period, so crop means are unbiased.
@@ -830,5 +872,55 @@ mod tests {
         let r = &a.regions[0];
         // The truth lies within 2 std (exposure and darkness trade off; the std must say so).
         assert!((r.rho_e[0] - 0.15).abs() < 2.0 * r.std_e[0].max(0.005), "{:?} {:?}", r.rho_e, r.std_e);
+    }
+
+    #[test]
+    fn unknown_ambient_std_covers_the_levels_the_photo_cannot_tell_apart() {
+        // The same hair under ambients from 0.3% to 20% of the key (the key's own diffuse share
+        // on a card is cos / pi = 0.27), exposed by a grey card beside it, the ambient left to
+        // the fit. The card's radiance is albedo (cos / pi + a) per unit key irradiance, so the
+        // exposure the fit infers follows the ambient it assumes: the photo's three colour
+        // numbers meet rho_e, rho_p, the R scale and the ambient, and the level comes mostly
+        // from its prior (0.01 x/ 10). At a low level the pixels hardly depend on it
+        // (d ln X / d ln a = a / (0.27 + a)), so a std linearised there misses what a level
+        // of 0.1-0.2 does; the truth must lie within 2 reported std for every level. Measured:
+        // z = 0.1 / 0.9 / 1.5 (rho_e; rho_p alike); the linearised std gave 0.2 / 1.7 / 2.8.
+        let l = DVec3::new(-0.3, 0.45, 0.84).normalize();
+        let spec = FitSpec::from_json(
+            r#"{"photo": "x.png", "light": {"direction": [-0.3, 0.45, 0.84]},
+                "exposure": {"reference": {"rect": [50, 10, 12, 12], "albedo": 0.18}},
+                "regions": [{"name": "a", "rects": [[0, 0, 48, 200]], "root": [24, 0], "tip": [24, 200]}], "knots": 1}"#,
+            std::path::Path::new(""),
+            None,
+        )
+        .unwrap();
+        let x = 2.0;
+        for amb in [0.003, 0.1, 0.2] {
+            let hair = round_trip_photo_ambient(|_| 0.12, |_| 0.08, x, l, amb);
+            // The hair in columns 0-47, a card of albedo 0.18 facing the camera in 48-63.
+            let card = (0.18 * x * (l.z / std::f64::consts::PI + amb)) as f32;
+            let (w, h) = (64, hair.height);
+            let mut rgb = Vec::with_capacity(w * h);
+            for y in 0..h {
+                for xx in 0..w {
+                    rgb.push(if xx < hair.width { hair.rgb[y * hair.width + xx] } else { [card; 3] });
+                }
+            }
+            let photo = Photo::from_linear(w, h, rgb);
+            let st = run_fit(&spec, &photo, &ToyPhysics, SurrogateConfig::default(), &mut |_| {}).unwrap();
+            let r = &st.regions[0];
+            eprintln!(
+                "ambient {amb}: fit {:.4} x/ {:.2}, rho_e {:.3} +- {:.3}, rho_p {:.3} +- {:.3}",
+                st.physical.ambient,
+                st.ambient_log_std.exp(),
+                r.rho_e[0],
+                r.std_e[0],
+                r.rho_p[0],
+                r.std_p[0]
+            );
+            assert!((r.rho_e[0] - 0.12).abs() <= 2.0 * r.std_e[0], "ambient {amb}: rho_e {} +- {}", r.rho_e[0], r.std_e[0]);
+            assert!((r.rho_p[0] - 0.08).abs() <= 2.0 * r.std_p[0], "ambient {amb}: rho_p {} +- {}", r.rho_p[0], r.std_p[0]);
+            assert!(st.ambient_log_std > 0.0 && st.ambient_log_std.is_finite());
+        }
     }
 }
