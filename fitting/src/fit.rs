@@ -534,8 +534,8 @@ pub fn run_fit_with(
 
 /// Nodes of the ambient quadrature on each side of the optimum, and their spacing in units of
 /// the Gauss-Newton std of ln(W / E): out to 3 std (the span of a Gaussian's weight to 0.3%).
-pub const AMBIENT_NODES: usize = 12;
-pub const AMBIENT_STEP: f64 = 0.25;
+pub const AMBIENT_NODES: usize = 6;
+pub const AMBIENT_STEP: f64 = 0.5;
 /// While the outermost node still weighs more than this (relative to the best), up to
 /// [`AMBIENT_NODES`] more nodes on that side: the profile is wider than the linearisation said.
 pub const AMBIENT_TAIL: f64 = 0.01;
@@ -546,6 +546,9 @@ pub struct AmbientNode {
     pub log_ambient: f64,
     /// Its cost, the ambient's prior term included (comparable with the free fit's).
     pub cost: f64,
+    /// -2 ln of its profile posterior up to a constant: the data part of the cost over the
+    /// noise level s^2 plus the priors' part (the priors are not noise: they are not scaled).
+    pub log_post: f64,
     pub rho_e: Vec<Vec<f64>>,
     pub rho_p: Vec<Vec<f64>>,
     /// Conditional (ambient fixed) Gauss-Newton std of rho at the knots.
@@ -563,7 +566,7 @@ pub struct AmbientMarginal {
     /// A node whose cost is below the free fit's, as a parameter vector of the free fit's
     /// layout, and its cost.
     pub better: Option<(Vec<f64>, f64)>,
-    /// The noise level s^2 the weights used.
+    /// The noise level s^2 that scaled the data part of the weights.
     pub s2: f64,
 }
 
@@ -581,8 +584,8 @@ impl AmbientMarginal {
     /// lowest and highest ambient level, and per region the range of its knots' rho there,
     /// [rho_e min, rho_e max, rho_p min, rho_p max].
     pub fn plausible(&self) -> (f64, f64, Vec<[f64; 4]>) {
-        let cmin = self.nodes.iter().map(|n| n.cost).fold(f64::INFINITY, f64::min);
-        let near: Vec<&AmbientNode> = self.nodes.iter().filter(|n| n.cost - cmin < 4.0 * self.s2).collect();
+        let cmin = self.nodes.iter().map(|n| n.log_post).fold(f64::INFINITY, f64::min);
+        let near: Vec<&AmbientNode> = self.nodes.iter().filter(|n| n.log_post - cmin < 4.0).collect();
         let lo = near.iter().map(|n| n.log_ambient).fold(f64::INFINITY, f64::min).exp();
         let hi = near.iter().map(|n| n.log_ambient).fold(f64::NEG_INFINITY, f64::max).exp();
         let regions = self.nodes.first().map(|n| n.rho_e.len()).unwrap_or(0);
@@ -620,9 +623,10 @@ impl AmbientMarginal {
 /// grid of ln(W / E) around the optimum (every [`AMBIENT_STEP`] of its Gauss-Newton std, out to
 /// [`AMBIENT_NODES`] steps each side and further while the profile is still high), the fit is
 /// redone with the ambient held (the same starts as a fit with `model.ambient` given, plus a
-/// warm start from the neighbouring node), its cost (prior term included) gives the node's
-/// profile weight exp(-dC / 2 s^2), and its conditional Gauss-Newton std the spread within the
-/// node. The profile, not a Laplace marginal (which would also weigh each node by its
+/// warm start from the neighbouring node), its cost gives the node's profile weight
+/// exp(-(dC_data / s^2 + dC_prior) / 2) (the data residuals in units of the noise level s, as
+/// in [`gauss_newton`], the priors as they are: they are beliefs, not noise), and its
+/// conditional Gauss-Newton std the spread within the node. The profile, not a Laplace marginal (which would also weigh each node by its
 /// conditional volume det(cov)^1/2): the profile does not depend on the parametrisation of
 /// rho, the volume does (rho, c = rho^2 or u give different determinants).
 pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p_free: &[f64], cost_free: f64, s2: f64, log_std: f64) -> AmbientMarginal {
@@ -639,9 +643,18 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
         let mut c = Objective::new(obs.to_vec(), obj.tables, cl.clone(), obj.exposure, obj.depth_fixed, a, obj.specular_fixed);
         c.set_depth_scales(obj.depth_scale.clone());
         let with_a = |ph: &Physical| c.physical(&c.encode(&Physical { ambient: a, ..ph.clone() }));
-        let sol = solve(&c, &with_a(base), false);
+        // The warm start follows the branch it is on; the light search's quick solve (its two
+        // best starts of the full fit's set, 40 iterations) finds the other side of the
+        // eumelanin / pheomelanin trade-off where the fit jumps there; the better of the two
+        // is run to convergence.
         let (pw, cw, _) = lbfgs(&c, c.encode(&with_a(warm)), MAX_ITERS);
-        let (p, cost) = if cw < sol.cost { (pw, cw) } else { (sol.params, sol.cost) };
+        let q = solve(&c, &with_a(base), true);
+        let (p, cost) = if q.cost < cw {
+            let (pq, cq, _) = lbfgs(&c, q.params.clone(), MAX_ITERS);
+            if cq <= q.cost { (pq, cq) } else { (q.params, q.cost) }
+        } else {
+            (pw, cw)
+        };
         let ph = c.physical(&p);
         let unc = gauss_newton(&c, &p);
         let std = |pheo: bool| -> Vec<Vec<f64>> {
@@ -656,18 +669,21 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
                 })
                 .collect()
         };
-        let n = AmbientNode { log_ambient: la, cost: cost + prior(la), rho_e: ph.rho_e.clone(), rho_p: ph.rho_p.clone(), std_e: std(false), std_p: std(true), physical: ph.clone() };
+        let r = c.residuals(&p);
+        let nd = c.n_data().min(r.len());
+        let data: f64 = r[..nd].iter().map(|v| v * v).sum();
+        let log_post = data / s2.max(1e-300) + (cost - data) + prior(la);
+        let n = AmbientNode { log_ambient: la, cost: cost + prior(la), log_post, rho_e: ph.rho_e.clone(), rho_p: ph.rho_p.clone(), std_e: std(false), std_p: std(true), physical: ph.clone() };
         (n, ph, cost)
     };
     // The centre is the free fit itself (its conditional optimum is where it stands).
-    let (mut centre, _, _) = node(la0, &ph_free);
-    centre.cost = centre.cost.min(cost_free);
+    let (centre, _, _) = node(la0, &ph_free);
     // The two sides in parallel, each warm-started outward from the free fit; a side's tail
     // test compares with the centre and its own nodes (the same answer on any thread count).
     let sweep = |side: f64| -> Vec<AmbientNode> {
         let mut out: Vec<AmbientNode> = Vec::new();
         let mut warm = ph_free.clone();
-        let mut cmin = centre.cost;
+        let mut pmin = centre.log_post;
         for k in 1..=2 * AMBIENT_NODES {
             let la = la0 + side * k as f64 * AMBIENT_STEP * sd;
             // Far outside any scene (ambient 1e-17 or 2e4 times the key; physical() clamps there).
@@ -676,8 +692,8 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
             }
             let (n, ph, _) = node(la, &warm);
             warm = ph;
-            cmin = cmin.min(n.cost);
-            let tail = (-(n.cost - cmin) / (2.0 * s2.max(1e-300))).exp();
+            pmin = pmin.min(n.log_post);
+            let tail = (-(n.log_post - pmin) / 2.0).exp();
             out.push(n);
             if k >= AMBIENT_NODES && tail < AMBIENT_TAIL {
                 break;
@@ -690,7 +706,7 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
     nodes.extend(low);
     nodes.extend(high);
     nodes.sort_by(|a, b| a.log_ambient.total_cmp(&b.log_ambient));
-    let weights = profile_weights(&nodes.iter().map(|n| n.cost).collect::<Vec<_>>(), s2);
+    let weights = profile_weights(&nodes.iter().map(|n| n.log_post).collect::<Vec<_>>(), 1.0);
     if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
         for (n, w) in nodes.iter().zip(&weights) {
             eprintln!(
