@@ -574,13 +574,18 @@ impl AmbientMarginal {
     /// RMS error of a reported rho over the nodes (uncertainty.rs [`mixture_rms`]); `at` gives
     /// a node's conditional (mean, std) of that knot.
     pub fn rho_rms(&self, value: f64, at: impl Fn(&AmbientNode) -> (f64, f64)) -> f64 {
-        let v: Vec<(f64, f64, f64)> = self.nodes.iter().zip(&self.weights).map(|(n, &w)| {
-            let (m, s) = at(n);
-            (w, m, s)
-        }).collect();
+        let v: Vec<(f64, f64, f64)> = self
+            .nodes
+            .iter()
+            .zip(&self.weights)
+            .map(|(n, &w)| {
+                let (m, s) = at(n);
+                (w, m, s)
+            })
+            .collect();
         mixture_rms(value, &v)
     }
-    /// The nodes within 2 std of the best (cost within 4 s^2, as for light "auto"): their
+    /// The nodes within 2 std of the best (-2 ln posterior within 4, as for light "auto"): their
     /// lowest and highest ambient level, and per region the range of its knots' rho there,
     /// [rho_e min, rho_e max, rho_p min, rho_p max].
     pub fn plausible(&self) -> (f64, f64, Vec<[f64; 4]>) {
@@ -622,13 +627,14 @@ impl AmbientMarginal {
 /// trade-off (two minima of nearly equal cost), which no local covariance sees. Here, on a
 /// grid of ln(W / E) around the optimum (every [`AMBIENT_STEP`] of its Gauss-Newton std, out to
 /// [`AMBIENT_NODES`] steps each side and further while the profile is still high), the fit is
-/// redone with the ambient held (the same starts as a fit with `model.ambient` given, plus a
-/// warm start from the neighbouring node), its cost gives the node's profile weight
-/// exp(-(dC_data / s^2 + dC_prior) / 2) (the data residuals in units of the noise level s, as
-/// in [`gauss_newton`], the priors as they are: they are beliefs, not noise), and its
-/// conditional Gauss-Newton std the spread within the node. The profile, not a Laplace marginal (which would also weigh each node by its
-/// conditional volume det(cov)^1/2): the profile does not depend on the parametrisation of
-/// rho, the volume does (rho, c = rho^2 or u give different determinants).
+/// redone with the ambient held (a warm start from the neighbouring node, and the quick solve
+/// of the light search from the deterministic starts), its cost gives the node's profile
+/// weight exp(-(dC_data / s^2 + dC_prior) / 2) (the data residuals in units of the noise level
+/// s, as in [`gauss_newton`]; the priors as they are: they are beliefs, not noise), and its
+/// conditional Gauss-Newton std the spread within the node. The profile, not a Laplace
+/// marginal (which would also weigh each node by its conditional volume det(cov)^1/2): the
+/// profile does not depend on the parametrisation of rho, the volume does (rho, c = rho^2 or
+/// u give different determinants).
 pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p_free: &[f64], cost_free: f64, s2: f64, log_std: f64) -> AmbientMarginal {
     let l = &obj.layout;
     let cl = Layout::new(l.regions, l.knots, l.exposure.is_some(), false, l.specular.is_some(), l.depth.is_some());
@@ -638,7 +644,7 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
     // The ambient's Gauss-Newton std is at most the prior's times the noise level; a zero or
     // non-finite one (which the prior forbids) falls back to the prior's.
     let sd = if log_std.is_finite() && log_std > 0.0 { log_std } else { AMBIENT_PRIOR.1 };
-    let node = |la: f64, warm: &Physical| -> (AmbientNode, Physical, f64) {
+    let node = |la: f64, warm: &Physical| -> (AmbientNode, Physical) {
         let a = la.exp();
         let mut c = Objective::new(obs.to_vec(), obj.tables, cl.clone(), obj.exposure, obj.depth_fixed, a, obj.specular_fixed);
         c.set_depth_scales(obj.depth_scale.clone());
@@ -673,11 +679,20 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
         let nd = c.n_data().min(r.len());
         let data: f64 = r[..nd].iter().map(|v| v * v).sum();
         let log_post = data / s2.max(1e-300) + (cost - data) + prior(la);
-        let n = AmbientNode { log_ambient: la, cost: cost + prior(la), log_post, rho_e: ph.rho_e.clone(), rho_p: ph.rho_p.clone(), std_e: std(false), std_p: std(true), physical: ph.clone() };
-        (n, ph, cost)
+        let n = AmbientNode {
+            log_ambient: la,
+            cost: cost + prior(la),
+            log_post,
+            rho_e: ph.rho_e.clone(),
+            rho_p: ph.rho_p.clone(),
+            std_e: std(false),
+            std_p: std(true),
+            physical: ph.clone(),
+        };
+        (n, ph)
     };
     // The centre is the free fit itself (its conditional optimum is where it stands).
-    let (centre, _, _) = node(la0, &ph_free);
+    let (centre, _) = node(la0, &ph_free);
     // The two sides in parallel, each warm-started outward from the free fit; a side's tail
     // test compares with the centre and its own nodes (the same answer on any thread count).
     let sweep = |side: f64| -> Vec<AmbientNode> {
@@ -690,7 +705,7 @@ pub fn ambient_marginal(obj: &Objective, obs: &[Observation], base: &Physical, p
             if !(-39.0..=9.9).contains(&la) {
                 break;
             }
-            let (n, ph, _) = node(la, &warm);
+            let (n, ph) = node(la, &warm);
             warm = ph;
             pmin = pmin.min(n.log_post);
             let tail = (-(n.log_post - pmin) / 2.0).exp();
