@@ -5,6 +5,7 @@
 //!     [--voxels N] [--no-ambient] [--components] [--full] [--ambient-dump FILE] [--ambient-compare FILE]
 //! ```
 //!
+//! `--setup-runs N`: the set-up's parts as the best of N runs (3); `--setup-only`: stop after them.
 //! `--full`: also the full grids' set-up (every voxel). `--ambient-dump` / `--ambient-compare`:
 //! write the ambient multiplier at the profile's camera hits / compare it with such a file
 //! (another build's), for measured statements of value changes. `--image-dump` /
@@ -88,7 +89,8 @@ fn main() {
     let st = RenderSettings { mode: Mode::Dual, spp, ..base.clone() };
     let mut best: Vec<(&'static str, f64, f64)> = Vec::new();
     let mut grids = None;
-    for _ in 0..3 {
+    let setup_runs: usize = args.iter().position(|a| a == "--setup-runs").and_then(|i| args.get(i + 1)).map(|v| v.parse().expect("--setup-runs")).unwrap_or(3);
+    for _ in 0..setup_runs.max(1) {
         let (mut c, mut t) = (cpu_seconds_fine(), Instant::now());
         let mut parts: Vec<(&'static str, f64, f64)> = Vec::new();
         grids = ambient_grids(&scene, &st, &mut |name| {
@@ -105,12 +107,15 @@ fn main() {
         }
     }
     let total = best.iter().fold((0.0, 0.0), |a, p| (a.0 + p.1, a.1 + p.2));
-    println!("ambient set-up as rendered (best of 3 per part): {:.4} s CPU, {:.4} s wall", total.0, total.1);
+    println!("ambient set-up as rendered (best of {setup_runs} per part): {:.4} s CPU, {:.4} s wall", total.0, total.1);
     for (name, c, w) in &best {
         println!("  {name}: {c:.4} s CPU, {w:.4} s wall");
     }
     if let Some(g) = &grids {
         println!("  dims {:?}, {} directions", g.layout.dims, g.len());
+    }
+    if args.iter().any(|a| a == "--setup-only") {
+        return;
     }
     if args.iter().any(|a| a == "--moments-loop") {
         // One thread's on-CPU time of the full moments (every segment), best of 10.
@@ -340,6 +345,7 @@ fn ambient_component(scene: &RenderScene, st: &RenderSettings, grids: &DensityGr
         assert_eq!(old.len(), vals.len() * 3, "{path}: another hit set");
         let (mut sum, mut max, mut n) = (0.0f64, 0.0f64, 0usize);
         let mut sum_signed = 0.0f64;
+        let same = vals.iter().flatten().zip(&old).filter(|(v, o)| v.to_bits() == o.to_bits()).count();
         for (v, o) in vals.iter().flatten().zip(&old) {
             if *o > 0.0 {
                 let r = v / o - 1.0;
@@ -349,7 +355,7 @@ fn ambient_component(scene: &RenderScene, st: &RenderSettings, grids: &DensityGr
                 n += 1;
             }
         }
-        println!("  vs {path}: relative change of the multiplier: mean |.| {:.3e}, mean {:+.3e}, max {:.3e} over {n} values", sum / n as f64, sum_signed / n as f64, max);
+        println!("  vs {path}: relative change of the multiplier: mean |.| {:.3e}, mean {:+.3e}, max {:.3e} over {n} values; {same} of {} bit for bit", sum / n as f64, sum_signed / n as f64, max, old.len());
     }
 }
 
