@@ -1473,6 +1473,49 @@ mod tests {
     }
 
     #[test]
+    fn session6_ambient_equals_its_start_of_session_form_bit_for_bit() {
+        // The AVX2 build and the baseline build of the session-6 `ambient`, and `ambient_n` as
+        // it was at the start of session 6 (kept above), at random camera hits, view directions
+        // and absorptions, in both modes with grid and exact counts and the three array sizes:
+        // every value the same bit for bit (the loops were only reordered into branch-free
+        // passes whose sums keep their order, and AVX2 only widens the same operations).
+        let scene = ambient_scene(5);
+        let mut rng = Rng::new(17, 1);
+        let mut checked = 0;
+        for dirs in [16, 40, 100] {
+            let base = RenderSettings { ambient_directions: dirs, grid_voxels: 20_000, ..RenderSettings::default() };
+            let grids = ambient_grids(&scene, &base, &mut |_| {}).expect("grids");
+            for i in 0..200 {
+                let (o, d) = scene.camera.ray(rng.uniform() * 24.0, rng.uniform() * 24.0);
+                let Some(hit) = scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None) else { continue };
+                // Every tenth a view along the tangent's normal plane or the camera's own.
+                let wo = if i % 10 == 0 { -d } else { DVec3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5).normalize() };
+                let sigma = [0, 1, 2].map(|_| 10f64.powf(-3.0 + 4.0 * rng.uniform()));
+                for mode in [Mode::Dual, Mode::Single] {
+                    for count in [FibreCount::Grid, FibreCount::Rays] {
+                        if count == FibreCount::Rays && dirs > 16 && i % 4 != 0 {
+                            continue; // slow
+                        }
+                        let st = RenderSettings { mode, ambient_count: count, ..base.clone() };
+                        let reference = match dirs {
+                            16 => ambient_before_session6::<16>(&scene, &st, &grids, &hit, wo, sigma),
+                            40 => ambient_before_session6::<64>(&scene, &st, &grids, &hit, wo, sigma),
+                            _ => ambient_before_session6::<MAX_AMBIENT_DIRS>(&scene, &st, &grids, &hit, wo, sigma),
+                        };
+                        for allow_avx in [true, false] {
+                            let a = ambient_with(&scene, &st, &grids, &hit, wo, sigma, allow_avx);
+                            assert!(reference.iter().all(|v| v.is_finite() && *v >= 0.0), "{reference:?}");
+                            assert_eq!(a.map(f64::to_bits), reference.map(f64::to_bits), "dirs {dirs} {mode:?} {count:?} avx {allow_avx}: {a:?} vs {reference:?}");
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 800, "{checked}");
+    }
+
+    #[test]
     fn one_minus_exp_neg_matches_expm1() {
         let mut worst = 0.0f64;
         for i in 0..100_000 {
