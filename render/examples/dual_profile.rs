@@ -5,7 +5,8 @@
 //!     [--voxels N] [--no-ambient] [--components] [--full] [--ambient-dump FILE] [--ambient-compare FILE]
 //! ```
 //!
-//! `--setup-runs N`: the set-up's parts as the best of N runs (3); `--setup-only`: stop after them.
+//! `--setup-runs N`: the set-up's parts as the best of N runs (3); `--setup-only`: stop after them;
+//! `--setup-threads N`: the set-up in a pool of N threads.
 //! `--full`: also the full grids' set-up (every voxel). `--ambient-dump` / `--ambient-compare`:
 //! write the ambient multiplier at the profile's camera hits / compare it with such a file
 //! (another build's), for measured statements of value changes. `--image-dump` /
@@ -90,14 +91,24 @@ fn main() {
     let mut best: Vec<(&'static str, f64, f64)> = Vec::new();
     let mut grids = None;
     let setup_runs: usize = args.iter().position(|a| a == "--setup-runs").and_then(|i| args.get(i + 1)).map(|v| v.parse().expect("--setup-runs")).unwrap_or(3);
+    // `--setup-threads N`: the set-up in a pool of N threads (1: the least disturbed by other
+    // jobs on a shared machine, and the CPU time without any parallel overhead).
+    let setup_threads: Option<usize> = args.iter().position(|a| a == "--setup-threads").and_then(|i| args.get(i + 1)).map(|v| v.parse().expect("--setup-threads"));
+    let pool = setup_threads.map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool"));
     for _ in 0..setup_runs.max(1) {
         let (mut c, mut t) = (cpu_seconds_fine(), Instant::now());
         let mut parts: Vec<(&'static str, f64, f64)> = Vec::new();
-        grids = ambient_grids(&scene, &st, &mut |name| {
-            let (c1, t1) = (cpu_seconds_fine(), Instant::now());
-            parts.push((name, c1 - c, (t1 - t).as_secs_f64()));
-            (c, t) = (c1, t1);
-        });
+        let mut run = || {
+            ambient_grids(&scene, &st, &mut |name| {
+                let (c1, t1) = (cpu_seconds_fine(), Instant::now());
+                parts.push((name, c1 - c, (t1 - t).as_secs_f64()));
+                (c, t) = (c1, t1);
+            })
+        };
+        grids = match &pool {
+            Some(p) => p.install(run),
+            None => run(),
+        };
         if best.is_empty() {
             best = parts;
         } else {
@@ -382,6 +393,7 @@ fn image_check(scene: &RenderScene, st: &RenderSettings, dump: Option<String>, c
                 n += 1;
             }
         }
-        println!("image {} spp vs {path}: per-pixel Delta E00 mean {:.4}, max {:.4} over {n} hair pixels", st.spp, sum / n.max(1) as f64, max);
+        let same = out.image.pixels.iter().enumerate().filter(|(i, p)| (0..3).all(|c| p[c].to_bits() == old[3 * i + c].to_bits())).count();
+        println!("image {} spp vs {path}: per-pixel Delta E00 mean {:.4}, max {:.4} over {n} hair pixels; {same} of {} pixels bit for bit", st.spp, sum / n.max(1) as f64, max, out.image.pixels.len());
     }
 }

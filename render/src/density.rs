@@ -185,21 +185,81 @@ impl FibreMoments {
         FibreMoments { layout, data: acc }
     }
 
-    /// Projected fibre area per volume seen along the unit direction w at voxel `idx`.
-    #[inline(always)]
+    /// Projected fibre area per volume seen along the unit direction w at voxel `idx` (the
+    /// tests' reference: rendering takes it from [`FibreMoments::sigma_planes`]).
+    #[cfg(test)]
     fn sigma_at(&self, idx: usize, w: DVec3) -> f32 {
         let v = &self.data[idx].0;
         let rho = v[0] as f64;
         if rho <= 0.0 {
             return 0.0;
         }
-        let q = v[1] as f64 * w.x * w.x
-            + v[2] as f64 * w.y * w.y
-            + v[3] as f64 * w.z * w.z
-            + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
-        // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
-        (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
+        sigma_nonempty(v, rho, w.x, w.y, w.z)
     }
+
+    /// [`FibreMoments::sigma_at`] toward every direction of `dirs` (unit) at every voxel of
+    /// `region`, one plane per direction indexed as the grid (0 outside `region`), in one pass
+    /// over the moments: each voxel's record is read once for all the directions (the sweeps
+    /// read it per direction, strided across the whole grid, before session 6) and the
+    /// directions' values are computed side by side, in vector lanes. Each value is
+    /// `sigma_at`'s bit for bit (the same operations per direction; tested), with AVX2 where the
+    /// CPU has it and `allow_avx`.
+    fn sigma_planes(&self, dirs: &[DVec3], region: VoxelBox, allow_avx: bool) -> Vec<Vec<f32>> {
+        #[cfg(target_arch = "x86_64")]
+        if allow_avx && std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just above), the one condition of calling a
+            // function compiled for it.
+            return unsafe { sigma_planes_avx2(self, dirs, region) };
+        }
+        let _ = allow_avx;
+        sigma_planes_in(self, dirs, region)
+    }
+}
+
+/// sigma (see [`FibreMoments::sigma_at`]) of a voxel's moments `v` with rho = v[0] > 0 toward
+/// the unit direction (wx, wy, wz).
+#[inline(always)]
+fn sigma_nonempty(v: &[f32; 8], rho: f64, wx: f64, wy: f64, wz: f64) -> f32 {
+    let q = v[1] as f64 * wx * wx + v[2] as f64 * wy * wy + v[3] as f64 * wz * wz + 2.0 * (v[4] as f64 * wx * wy + v[5] as f64 * wx * wz + v[6] as f64 * wy * wz);
+    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+    (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
+}
+
+/// [`FibreMoments::sigma_planes`]' pass.
+#[inline(always)]
+fn sigma_planes_in(m: &FibreMoments, dirs: &[DVec3], region: VoxelBox) -> Vec<Vec<f32>> {
+    let l = &m.layout;
+    let k = dirs.len();
+    // Zeroed planes (pages the pass never writes stay unmapped zeros).
+    let mut planes: Vec<Vec<f32>> = (0..k).map(|_| vec![0f32; l.voxel_count()]).collect();
+    let (wx, wy, wz): (Vec<f64>, Vec<f64>, Vec<f64>) = (dirs.iter().map(|w| w.x).collect(), dirs.iter().map(|w| w.y).collect(), dirs.iter().map(|w| w.z).collect());
+    let mut vals = vec![0f32; k];
+    for kk in region.lo[2]..=region.hi[2] {
+        for jj in region.lo[1]..=region.hi[1] {
+            let row = l.index(region.lo[0], jj, kk);
+            for idx in row..=row + (region.hi[0] - region.lo[0]) {
+                let v = &m.data[idx].0;
+                let rho = v[0] as f64;
+                if rho <= 0.0 {
+                    continue;
+                }
+                for (((o, &x), &y), &z) in vals.iter_mut().zip(&wx).zip(&wy).zip(&wz) {
+                    *o = sigma_nonempty(v, rho, x, y, z);
+                }
+                for (p, &o) in planes.iter_mut().zip(&vals) {
+                    p[idx] = o;
+                }
+            }
+        }
+    }
+    planes
+}
+
+/// [`sigma_planes_in`] compiled with AVX2 (see [`FibreMoments::sigma_planes`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sigma_planes_avx2(m: &FibreMoments, dirs: &[DVec3], region: VoxelBox) -> Vec<Vec<f32>> {
+    sigma_planes_in(m, dirs, region)
 }
 
 /// Expected fibre crossings toward several directions, interleaved per voxel so that one
@@ -232,7 +292,10 @@ impl DensityGrids {
         let dirs: Vec<DVec3> = directions.iter().map(|d| d.normalize()).collect();
         let k = dirs.len();
         // Each direction's values over `needed` only, in its voxel order (x fastest).
-        let fields: Vec<Vec<f32>> = dirs.par_iter().map(|&w| sweep(moments, w, layout.upstream_box(needed, w), needed)).collect();
+        let regions: Vec<VoxelBox> = dirs.iter().map(|&w| layout.upstream_box(needed, w)).collect();
+        let all = regions.iter().fold(needed, |a, &r| a.union(r));
+        let planes = moments.sigma_planes(&dirs, all, true);
+        let fields: Vec<Vec<f32>> = dirs.par_iter().zip(&planes).zip(&regions).map(|((&w, sigma), &region)| sweep(&layout, sigma, w, region, needed)).collect();
         // Interleaved over `needed` only (lookups read nothing else; the rest stays 0), voxel
         // by voxel so that the writes are contiguous.
         let mut n = vec![0f32; layout.voxel_count() * k];
@@ -603,8 +666,9 @@ fn sweep_steps(l: &GridLayout, w: DVec3) -> Option<SweepSteps> {
 /// voxels of padding on each side, so that the taps need no bounds tests (a tap outside the
 /// region reads 0, as an empty voxel; adding 0 changes no sum) and the rows run contiguously.
 /// The arithmetic per voxel is the plain form's of the tests (`sweep_plain`), bit for bit.
-fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<f32> {
-    let l = &m.layout;
+/// `sigma` is the direction's plane of [`FibreMoments::sigma_planes`] (grid-indexed, computed
+/// over `region` at least).
+fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<f32> {
     let ext = |bx: &VoxelBox, ax: usize| bx.hi[ax] + 1 - bx.lo[ax];
     let mut out = vec![0f32; ext(&needed, 0) * ext(&needed, 1) * ext(&needed, 2)];
     let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return out };
@@ -629,7 +693,7 @@ fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<
             let row = (icl + PAD) * wd + PAD;
             let g = ia * stride[a] + (region.lo[c] + icl) * stride[c] + region.lo[b] * stride[b];
             for (ibl, o) in s_cur[row..row + nb].iter_mut().enumerate() {
-                *o = m.sigma_at(g + ibl * stride[b], w);
+                *o = sigma[g + ibl * stride[b]];
             }
         }
         for icl in 0..nc {
@@ -794,7 +858,8 @@ mod tests {
             for needed in [full, small] {
                 let region = layout.upstream_box(needed, w);
                 let plain = sweep_plain(&layout, &sigma_plain(&m, w, region), w, region);
-                let fast = sweep(&m, w, region, needed);
+                let planes = m.sigma_planes(&[w], region, true);
+                let fast = sweep(&layout, &planes[0], w, region, needed);
                 let mut i = 0;
                 for k in needed.lo[2]..=needed.hi[2] {
                     for j in needed.lo[1]..=needed.hi[1] {
@@ -807,6 +872,44 @@ mod tests {
                     }
                 }
                 assert_eq!(i, fast.len());
+            }
+        }
+        assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
+    }
+
+    #[test]
+    fn sigma_planes_equal_the_per_voxel_sigma_bit_for_bit() {
+        // The one-pass planes (AVX2 and baseline) against `sigma_at` per voxel and direction,
+        // over the whole grid and a box (0 outside it), for axis-parallel, grazing and random
+        // directions.
+        let g = slab(600, 21);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let m = FibreMoments::build(&g, layout);
+        let mut rng = Rng::new(22, 0);
+        let mut dirs = vec![DVec3::X, -DVec3::Y, DVec3::Z, DVec3::new(1.0, 1e-9, 0.0).normalize()];
+        for _ in 0..17 {
+            dirs.push(crate::sampling::uniform_sphere(rng.uniform(), rng.uniform()));
+        }
+        let boxes = [layout.full_box(), VoxelBox { lo: [2, 3, 1], hi: [layout.dims[0] - 4, layout.dims[1] / 2, layout.dims[2] - 2] }];
+        let mut nonzero = 0;
+        for bx in boxes {
+            for allow_avx in [true, false] {
+                let planes = m.sigma_planes(&dirs, bx, allow_avx);
+                assert_eq!(planes.len(), dirs.len());
+                for (p, &w) in planes.iter().zip(&dirs) {
+                    assert_eq!(p.len(), layout.voxel_count());
+                    for k in 0..layout.dims[2] {
+                        for j in 0..layout.dims[1] {
+                            for i in 0..layout.dims[0] {
+                                let idx = layout.index(i, j, k);
+                                let inside = (0..3).all(|a| (bx.lo[a]..=bx.hi[a]).contains(&[i, j, k][a]));
+                                let want = if inside { m.sigma_at(idx, w) } else { 0.0 };
+                                assert_eq!(p[idx].to_bits(), want.to_bits(), "w {w} voxel ({i}, {j}, {k}) avx {allow_avx}");
+                                nonzero += (want > 0.0) as usize;
+                            }
+                        }
+                    }
+                }
             }
         }
         assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
