@@ -468,14 +468,92 @@ fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &
                 // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
                 let c0 = l.coords(seg[0]);
                 let dc = d * inv_cell / m as f64;
-                // q as f64 counted in floats (exact: q < 2^53) saves the integer conversion.
+                // The points in batches of four: their floors, weights and voxel indices side by
+                // side (in vector lanes), then their adds one point after the other, in the
+                // order of the points as ever. q as f64 counted in floats (exact: q < 2^53)
+                // saves the integer conversion.
                 let mut qf = 0.5;
-                for _ in 0..m {
-                    splat_point8(l, acc, c0 + dc * qf, &v);
-                    qf += 1.0;
+                let mut left = m;
+                while left > 0 {
+                    let n = left.min(SPLAT_BATCH);
+                    splat_batch8(l, acc, c0, dc, qf, n, &v);
+                    qf += n as f64;
+                    left -= n;
                 }
             }
         }
+}
+
+/// Points per batch of [`splat_batch8`].
+const SPLAT_BATCH: usize = 4;
+
+/// [`splat_point8`] at the `n` <= [`SPLAT_BATCH`] points c0 + dc (qf + i), i < n, in that
+/// order, with the same values bit for bit: the floors, weights and indices (the same
+/// operations as `splat_point8`'s, per point) are formed for the batch together, where they
+/// vectorize, then each point's eight voxels receive its adds; a point outside the trick's range
+/// or the grid's interior takes `splat_point8` itself. (qf + i equals the qf that counting by
+/// ones reaches: small integers plus 1/2, exact.)
+#[inline(always)]
+fn splat_batch8(l: &GridLayout, grid: &mut [Moments8], c0: DVec3, dc: DVec3, qf: f64, n: usize, v: &[f32; 8]) {
+    const B: usize = SPLAT_BATCH;
+    const LIM: f64 = (1u64 << 50) as f64;
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let (d0, d1, d2) = (l.dims[0] as i64, l.dims[1] as i64, l.dims[2] as i64);
+    let mut c = [[0.0f64; B]; 3];
+    for i in 0..B {
+        let q = qf + i as f64;
+        (c[0][i], c[1][i], c[2][i]) = (c0.x + dc.x * q, c0.y + dc.y * q, c0.z + dc.z * q);
+    }
+    // Per axis: the floor (as splat_point8's `fl`) and the weights [1 - f, f].
+    let mut w = [[[0.0f64; B]; 2]; 3];
+    let mut ind = [[0i64; B]; 3];
+    let mut ok = [true; B];
+    for a in 0..3 {
+        for i in 0..B {
+            let x = c[a][i];
+            let t = x + MAGIC;
+            // (Wrapping integer steps: a lane beyond the trick's range, or unused, computes
+            // garbage that is never read, and must not overflow.)
+            let (r, k) = (t - MAGIC, (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64));
+            let (b, k) = if r > x { (r - 1.0, k.wrapping_sub(1)) } else { (r, k) };
+            let f = x - b;
+            (w[a][0][i], w[a][1][i], ind[a][i]) = (1.0 - f, f, k);
+            let d = [d0, d1, d2][a];
+            ok[i] &= x.abs() < LIM && k >= 0 && k.wrapping_add(1) < d;
+        }
+    }
+    // The f32 weights of the eight voxels, (wx wy) wz as splat_point8 forms them.
+    let mut w8 = [[[[0f32; B]; 2]; 2]; 2];
+    for dk in 0..2 {
+        for dj in 0..2 {
+            for di in 0..2 {
+                for i in 0..B {
+                    w8[dk][dj][di][i] = ((w[0][di][i] * w[1][dj][i]) * w[2][dk][i]) as f32;
+                }
+            }
+        }
+    }
+    let (sy, sz) = (l.dims[0], l.dims[0] * l.dims[1]);
+    for i in 0..n {
+        if !ok[i] {
+            splat_point8(l, grid, DVec3::new(c[0][i], c[1][i], c[2][i]), v);
+            continue;
+        }
+        let i0 = ((ind[2][i] * d1 + ind[1][i]) * d0 + ind[0][i]) as usize;
+        for dk in 0..2 {
+            for dj in 0..2 {
+                let row = i0 + dk * sz + dj * sy;
+                let (w0, w1) = (w8[dk][dj][0][i], w8[dk][dj][1][i]);
+                let pair = &mut grid[row..row + 2];
+                for (a, b) in pair[0].0.iter_mut().zip(v) {
+                    *a += w0 * b;
+                }
+                for (a, b) in pair[1].0.iter_mut().zip(v) {
+                    *a += w1 * b;
+                }
+            }
+        }
+    }
 }
 
 /// [`splat_segments`] compiled with AVX (see [`FibreMoments::build_in`]).
@@ -961,6 +1039,40 @@ mod tests {
             touched += (x.0[0] != 0.0) as usize;
         }
         assert!(touched * 10 > l.voxel_count() * 9, "{touched} of {}", l.voxel_count());
+    }
+
+    #[test]
+    fn the_batched_splat_equals_point_by_point_bit_for_bit() {
+        // Batches of 1-4 points along random steps starting inside, at the edges of and outside
+        // a small grid (and far beyond the rounding trick's range), against splat_point8 at the
+        // same points in the same order, AVX2 build and baseline alike (the batch is inlined
+        // into both; here the baseline).
+        let g = slab(20, 5);
+        let l = GridLayout::fit(&g, 2_000, 8).unwrap();
+        let (mut a, mut b) = (vec![Moments8::default(); l.voxel_count()], vec![Moments8::default(); l.voxel_count()]);
+        let mut rng = Rng::new(15, 0);
+        let d = DVec3::new(l.dims[0] as f64, l.dims[1] as f64, l.dims[2] as f64);
+        let mut outside = 0;
+        for it in 0..30_000 {
+            let mut c0 = DVec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * (d + 4.0) - 2.0;
+            if it % 13 == 0 {
+                c0.y = 3e15 * (rng.uniform() - 0.5);
+            }
+            let dc = DVec3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2.0;
+            let n = 1 + it % SPLAT_BATCH;
+            let qf = 0.5 + (it % 3) as f64;
+            let v = [0, 1, 2, 3, 4, 5, 6, 7].map(|i| if i == 7 { 0.0 } else { (rng.uniform() - 0.3) as f32 });
+            splat_batch8(&l, &mut a, c0, dc, qf, n, &v);
+            for i in 0..n {
+                let c = c0 + dc * (qf + i as f64);
+                outside += (c.min_element() < 0.0 || c.cmpge(d - 1.0).any()) as usize;
+                splat_point8(&l, &mut b, c, &v);
+            }
+        }
+        assert!(outside > 1000, "{outside}");
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits));
+        }
     }
 
     #[test]
