@@ -393,7 +393,6 @@ impl DensityGrids {
 
     /// Expected number of fibres crossed from p toward each direction (trilinear in the voxel
     /// centres; clamped to the grid, which holds all fibres), written to `out[..len()]`.
-    #[inline(always)]
     pub fn crossings(&self, p: DVec3, out: &mut [f64]) {
         let k = self.directions.len();
         out[..k].iter_mut().for_each(|v| *v = 0.0);
