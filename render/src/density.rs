@@ -492,6 +492,8 @@ const SPLAT_BATCH: usize = 4;
 /// vectorize, then each point's eight voxels receive its adds; a point outside the trick's range
 /// or the grid's interior takes `splat_point8` itself. (qf + i equals the qf that counting by
 /// ones reaches: small integers plus 1/2, exact.)
+// The lanes index several arrays at once, the clearest form for loops meant to vectorize.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn splat_batch8(l: &GridLayout, grid: &mut [Moments8], c0: DVec3, dc: DVec3, qf: f64, n: usize, v: &[f32; 8]) {
     const B: usize = SPLAT_BATCH;

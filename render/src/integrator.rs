@@ -1046,7 +1046,9 @@ fn ambient_n<const N: usize>(scene: &RenderScene, settings: &RenderSettings, gri
         if single {
             continue;
         }
-        if !exact && !(ms[j] > 1e-9) {
+        // (Where the quotient was not kept: m <= 1e-9, or NaN, as the branch it replaced.)
+        let kept = ms[j] > 1e-9;
+        if !exact && !kept {
             lin[side] += ws * gs[j];
             lin[2] += wb * gs[j];
         }
