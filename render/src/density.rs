@@ -441,6 +441,7 @@ impl DensityGrids {
 
 /// The splat of [`FibreMoments::build_in`]: every segment that can reach `region`, at points
 /// spaced at most one voxel apart along each axis, into `acc`.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
         let vol = l.cell.x * l.cell.y * l.cell.z;
@@ -449,36 +450,75 @@ fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &
         // the world box of the region's centres grown by a cell.
         let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
         let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
+        // Per strand, its segments four at a time: the per-segment quantities (the length's
+        // square root, the divisions of the tangent, the start in voxel coordinates, the
+        // point spacing and the weight) side by side in vector lanes, with glam's operations
+        // written out per component in glam's order (so the values are the same bit for bit),
+        // then each segment's points in order.
+        const S: usize = SPLAT_BATCH;
+        let max = |a: f64, b: f64| if a > b { a } else { b };
         for s in 0..geom.strand_count() {
             let r = geom.radius[s];
-            for seg in geom.strand_points(s).windows(2) {
-                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
-                    continue;
+            let pts = geom.strand_points(s);
+            let nseg = pts.len().saturating_sub(1);
+            let mut first = 0;
+            while first < nseg {
+                let nb = (nseg - first).min(S);
+                let (mut d, mut len, mut t, mut c0, mut ext) = ([[0.0f64; S]; 3], [0.0f64; S], [[0.0f64; S]; 3], [[0.0f64; S]; 3], [0.0f64; S]);
+                for i in 0..S {
+                    // (Lanes past the strand's end repeat its last segment, unused.)
+                    let k = (first + i).min(nseg - 1);
+                    let (p0, p1) = (pts[k], pts[k + 1]);
+                    let dd = [p1.x - p0.x, p1.y - p0.y, p1.z - p0.z];
+                    let l2 = (dd[0] * dd[0]) + (dd[1] * dd[1]) + (dd[2] * dd[2]);
+                    len[i] = l2.sqrt();
+                    let p0a = [p0.x, p0.y, p0.z];
+                    for a in 0..3 {
+                        d[a][i] = dd[a];
+                        t[a][i] = dd[a] / len[i];
+                        c0[a][i] = (p0a[a] - l.lo[a]) / l.cell[a] - 0.5;
+                    }
+                    ext[i] = max(max(dd[0].abs() * inv_cell.x, dd[1].abs() * inv_cell.y), dd[2].abs() * inv_cell.z) * SPLAT_SAMPLES_PER_CELL;
                 }
-                let d = seg[1] - seg[0];
-                let len = d.length();
-                if len <= 0.0 {
-                    continue;
+                let mut mf = [1.0f64; S];
+                for i in 0..S {
+                    mf[i] = ceil_inline(ext[i]).max(1.0);
                 }
-                let t = d / len;
-                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
-                let a = 2.0 * r * len / (m as f64 * vol);
-                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
-                // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
-                let c0 = l.coords(seg[0]);
-                let dc = d * inv_cell / m as f64;
-                // The points in batches of four: their floors, weights and voxel indices side by
-                // side (in vector lanes), then their adds one point after the other, in the
-                // order of the points as ever. q as f64 counted in floats (exact: q < 2^53)
-                // saves the integer conversion.
-                let mut qf = 0.5;
-                let mut left = m;
-                while left > 0 {
-                    let n = left.min(SPLAT_BATCH);
-                    splat_batch8(l, acc, c0, dc, qf, n, &v);
-                    qf += n as f64;
-                    left -= n;
+                let (mut w, mut dc) = ([0.0f64; S], [[0.0f64; S]; 3]);
+                for i in 0..S {
+                    let m = mf[i] as usize as f64;
+                    w[i] = 2.0 * r * len[i] / (m * vol);
+                    for a in 0..3 {
+                        dc[a][i] = d[a][i] * inv_cell[a] / m;
+                    }
                 }
+                for i in 0..nb {
+                    let k = first + i;
+                    let seg = [pts[k], pts[k + 1]];
+                    if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                        continue;
+                    }
+                    if len[i] <= 0.0 {
+                        continue;
+                    }
+                    let m = mf[i] as usize;
+                    let (a, tx, ty, tz) = (w[i], t[0][i], t[1][i], t[2][i]);
+                    let v = [a, a * tx * tx, a * ty * ty, a * tz * tz, a * tx * ty, a * tx * tz, a * ty * tz, 0.0].map(|x| x as f32);
+                    // Splat points in voxel coordinates: c0 + (q + 1/2) dc, in batches of four:
+                    // their floors, weights and voxel indices side by side, then their adds one
+                    // point after the other, in the order of the points as ever. q as f64
+                    // counted in floats (exact: q < 2^53) saves the integer conversion.
+                    let (c0i, dci) = (DVec3::new(c0[0][i], c0[1][i], c0[2][i]), DVec3::new(dc[0][i], dc[1][i], dc[2][i]));
+                    let mut qf = 0.5;
+                    let mut left = m;
+                    while left > 0 {
+                        let n = left.min(SPLAT_BATCH);
+                        splat_batch8(l, acc, c0i, dci, qf, n, &v);
+                        qf += n as f64;
+                        left -= n;
+                    }
+                }
+                first += nb;
             }
         }
 }
@@ -1040,6 +1080,73 @@ mod tests {
             touched += (x.0[0] != 0.0) as usize;
         }
         assert!(touched * 10 > l.voxel_count() * 9, "{touched} of {}", l.voxel_count());
+    }
+
+    /// The segment loop of the splat as it was at the start of session 6 (one segment, then
+    /// one point, at a time, with glam's vector operations), the reference of the test below.
+    fn splat_segments_before_session6(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
+        let vol = l.cell.x * l.cell.y * l.cell.z;
+        let inv_cell = DVec3::ONE / l.cell;
+        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
+        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
+        for s in 0..geom.strand_count() {
+            let r = geom.radius[s];
+            for seg in geom.strand_points(s).windows(2) {
+                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                    continue;
+                }
+                let d = seg[1] - seg[0];
+                let len = d.length();
+                if len <= 0.0 {
+                    continue;
+                }
+                let t = d / len;
+                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
+                let a = 2.0 * r * len / (m as f64 * vol);
+                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
+                let c0 = l.coords(seg[0]);
+                let dc = d * inv_cell / m as f64;
+                let mut qf = 0.5;
+                for _ in 0..m {
+                    splat_point8(l, acc, c0 + dc * qf, &v);
+                    qf += 1.0;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_session6_splat_equals_its_start_of_session_form_bit_for_bit() {
+        // Segments four at a time and points four at a time (AVX2 and baseline builds) against
+        // one at a time, over the whole grid and a region, on a slab with strands of 1 to 9
+        // points (so every remainder of four), zero-length and long segments.
+        let mut rng = Rng::new(31, 0);
+        let mut g = slab(300, 32);
+        for n in 1..=9 {
+            let x = 2.0 * rng.uniform();
+            let mut pts: Vec<DVec3> = (0..n).map(|i| DVec3::new(x + 0.05 * i as f64, -1.0 + 0.23 * i as f64, -0.5 * rng.uniform())).collect();
+            if n > 3 {
+                pts[2] = pts[1]; // zero length
+            }
+            let t: Vec<f64> = (0..n).map(|i| i as f64 / n.max(2) as f64).collect();
+            g.push_strand(&pts, &t, 0.004);
+        }
+        g.push_strand(&[DVec3::new(0.0, -1.0, -1.0), DVec3::new(2.0, 1.0, 0.0)], &[0.0, 1.0], 0.004);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let small = layout.lookup_box(DVec3::new(0.8, -0.2, -0.6), DVec3::new(1.1, 0.1, -0.3));
+        for region in [layout.full_box(), small] {
+            let mut want = vec![Moments8::default(); layout.voxel_count()];
+            splat_segments_before_session6(&g, &layout, region, &mut want);
+            for allow_avx in [true, false] {
+                let got = FibreMoments::build_in_with(&g, layout, region, allow_avx);
+                let mut nonzero = 0;
+                for (x, y) in got.data.iter().zip(&want) {
+                    assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits), "avx {allow_avx}");
+                    nonzero += (y.0[0] != 0.0) as usize;
+                }
+                assert!(nonzero > 500, "{nonzero}");
+            }
+        }
     }
 
     #[test]
