@@ -5,6 +5,8 @@
 //!     [--voxels N] [--no-ambient] [--components] [--full] [--ambient-dump FILE] [--ambient-compare FILE]
 //! ```
 //!
+//! `--setup-runs N`: the set-up's parts as the best of N runs (3); `--setup-only`: stop after them;
+//! `--setup-threads N`: the set-up in a pool of N threads.
 //! `--full`: also the full grids' set-up (every voxel). `--ambient-dump` / `--ambient-compare`:
 //! write the ambient multiplier at the profile's camera hits / compare it with such a file
 //! (another build's), for measured statements of value changes. `--image-dump` /
@@ -88,14 +90,25 @@ fn main() {
     let st = RenderSettings { mode: Mode::Dual, spp, ..base.clone() };
     let mut best: Vec<(&'static str, f64, f64)> = Vec::new();
     let mut grids = None;
-    for _ in 0..3 {
+    let setup_runs: usize = args.iter().position(|a| a == "--setup-runs").and_then(|i| args.get(i + 1)).map(|v| v.parse().expect("--setup-runs")).unwrap_or(3);
+    // `--setup-threads N`: the set-up in a pool of N threads (1: the least disturbed by other
+    // jobs on a shared machine, and the CPU time without any parallel overhead).
+    let setup_threads: Option<usize> = args.iter().position(|a| a == "--setup-threads").and_then(|i| args.get(i + 1)).map(|v| v.parse().expect("--setup-threads"));
+    let pool = setup_threads.map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool"));
+    for _ in 0..setup_runs.max(1) {
         let (mut c, mut t) = (cpu_seconds_fine(), Instant::now());
         let mut parts: Vec<(&'static str, f64, f64)> = Vec::new();
-        grids = ambient_grids(&scene, &st, &mut |name| {
-            let (c1, t1) = (cpu_seconds_fine(), Instant::now());
-            parts.push((name, c1 - c, (t1 - t).as_secs_f64()));
-            (c, t) = (c1, t1);
-        });
+        let mut run = || {
+            ambient_grids(&scene, &st, &mut |name| {
+                let (c1, t1) = (cpu_seconds_fine(), Instant::now());
+                parts.push((name, c1 - c, (t1 - t).as_secs_f64()));
+                (c, t) = (c1, t1);
+            })
+        };
+        grids = match &pool {
+            Some(p) => p.install(run),
+            None => run(),
+        };
         if best.is_empty() {
             best = parts;
         } else {
@@ -105,12 +118,15 @@ fn main() {
         }
     }
     let total = best.iter().fold((0.0, 0.0), |a, p| (a.0 + p.1, a.1 + p.2));
-    println!("ambient set-up as rendered (best of 3 per part): {:.4} s CPU, {:.4} s wall", total.0, total.1);
+    println!("ambient set-up as rendered (best of {setup_runs} per part): {:.4} s CPU, {:.4} s wall", total.0, total.1);
     for (name, c, w) in &best {
         println!("  {name}: {c:.4} s CPU, {w:.4} s wall");
     }
     if let Some(g) = &grids {
         println!("  dims {:?}, {} directions", g.layout.dims, g.len());
+    }
+    if args.iter().any(|a| a == "--setup-only") {
+        return;
     }
     if args.iter().any(|a| a == "--moments-loop") {
         // One thread's on-CPU time of the full moments (every segment), best of 10.
@@ -340,6 +356,7 @@ fn ambient_component(scene: &RenderScene, st: &RenderSettings, grids: &DensityGr
         assert_eq!(old.len(), vals.len() * 3, "{path}: another hit set");
         let (mut sum, mut max, mut n) = (0.0f64, 0.0f64, 0usize);
         let mut sum_signed = 0.0f64;
+        let same = vals.iter().flatten().zip(&old).filter(|(v, o)| v.to_bits() == o.to_bits()).count();
         for (v, o) in vals.iter().flatten().zip(&old) {
             if *o > 0.0 {
                 let r = v / o - 1.0;
@@ -349,7 +366,7 @@ fn ambient_component(scene: &RenderScene, st: &RenderSettings, grids: &DensityGr
                 n += 1;
             }
         }
-        println!("  vs {path}: relative change of the multiplier: mean |.| {:.3e}, mean {:+.3e}, max {:.3e} over {n} values", sum / n as f64, sum_signed / n as f64, max);
+        println!("  vs {path}: relative change of the multiplier: mean |.| {:.3e}, mean {:+.3e}, max {:.3e} over {n} values; {same} of {} bit for bit", sum / n as f64, sum_signed / n as f64, max, old.len());
     }
 }
 
@@ -376,6 +393,7 @@ fn image_check(scene: &RenderScene, st: &RenderSettings, dump: Option<String>, c
                 n += 1;
             }
         }
-        println!("image {} spp vs {path}: per-pixel Delta E00 mean {:.4}, max {:.4} over {n} hair pixels", st.spp, sum / n.max(1) as f64, max);
+        let same = out.image.pixels.iter().enumerate().filter(|(i, p)| (0..3).all(|c| p[c].to_bits() == old[3 * i + c].to_bits())).count();
+        println!("image {} spp vs {path}: per-pixel Delta E00 mean {:.4}, max {:.4} over {n} hair pixels; {same} of {} pixels bit for bit", st.spp, sum / n.max(1) as f64, max, out.image.pixels.len());
     }
 }

@@ -185,21 +185,81 @@ impl FibreMoments {
         FibreMoments { layout, data: acc }
     }
 
-    /// Projected fibre area per volume seen along the unit direction w at voxel `idx`.
-    #[inline(always)]
+    /// Projected fibre area per volume seen along the unit direction w at voxel `idx` (the
+    /// tests' reference: rendering takes it from [`FibreMoments::sigma_planes`]).
+    #[cfg(test)]
     fn sigma_at(&self, idx: usize, w: DVec3) -> f32 {
         let v = &self.data[idx].0;
         let rho = v[0] as f64;
         if rho <= 0.0 {
             return 0.0;
         }
-        let q = v[1] as f64 * w.x * w.x
-            + v[2] as f64 * w.y * w.y
-            + v[3] as f64 * w.z * w.z
-            + 2.0 * (v[4] as f64 * w.x * w.y + v[5] as f64 * w.x * w.z + v[6] as f64 * w.y * w.z);
-        // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
-        (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
+        sigma_nonempty(v, rho, w.x, w.y, w.z)
     }
+
+    /// [`FibreMoments::sigma_at`] toward every direction of `dirs` (unit) at every voxel of
+    /// `region`, one plane per direction indexed as the grid (0 outside `region`), in one pass
+    /// over the moments: each voxel's record is read once for all the directions (the sweeps
+    /// read it per direction, strided across the whole grid, before session 6) and the
+    /// directions' values are computed side by side, in vector lanes. Each value is
+    /// `sigma_at`'s bit for bit (the same operations per direction; tested), with AVX2 where the
+    /// CPU has it and `allow_avx`.
+    fn sigma_planes(&self, dirs: &[DVec3], region: VoxelBox, allow_avx: bool) -> Vec<Vec<f32>> {
+        #[cfg(target_arch = "x86_64")]
+        if allow_avx && std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just above), the one condition of calling a
+            // function compiled for it.
+            return unsafe { sigma_planes_avx2(self, dirs, region) };
+        }
+        let _ = allow_avx;
+        sigma_planes_in(self, dirs, region)
+    }
+}
+
+/// sigma (see [`FibreMoments::sigma_at`]) of a voxel's moments `v` with rho = v[0] > 0 toward
+/// the unit direction (wx, wy, wz).
+#[inline(always)]
+fn sigma_nonempty(v: &[f32; 8], rho: f64, wx: f64, wy: f64, wz: f64) -> f32 {
+    let q = v[1] as f64 * wx * wx + v[2] as f64 * wy * wy + v[3] as f64 * wz * wz + 2.0 * (v[4] as f64 * wx * wy + v[5] as f64 * wx * wz + v[6] as f64 * wy * wz);
+    // q / rho is a mean of cos^2 psi, in [0, 1] up to rounding.
+    (rho * (1.0 - q / rho).clamp(0.0, 1.0).sqrt()) as f32
+}
+
+/// [`FibreMoments::sigma_planes`]' pass.
+#[inline(always)]
+fn sigma_planes_in(m: &FibreMoments, dirs: &[DVec3], region: VoxelBox) -> Vec<Vec<f32>> {
+    let l = &m.layout;
+    let k = dirs.len();
+    // Zeroed planes (pages the pass never writes stay unmapped zeros).
+    let mut planes: Vec<Vec<f32>> = (0..k).map(|_| vec![0f32; l.voxel_count()]).collect();
+    let (wx, wy, wz): (Vec<f64>, Vec<f64>, Vec<f64>) = (dirs.iter().map(|w| w.x).collect(), dirs.iter().map(|w| w.y).collect(), dirs.iter().map(|w| w.z).collect());
+    let mut vals = vec![0f32; k];
+    for kk in region.lo[2]..=region.hi[2] {
+        for jj in region.lo[1]..=region.hi[1] {
+            let row = l.index(region.lo[0], jj, kk);
+            for idx in row..=row + (region.hi[0] - region.lo[0]) {
+                let v = &m.data[idx].0;
+                let rho = v[0] as f64;
+                if rho <= 0.0 {
+                    continue;
+                }
+                for (((o, &x), &y), &z) in vals.iter_mut().zip(&wx).zip(&wy).zip(&wz) {
+                    *o = sigma_nonempty(v, rho, x, y, z);
+                }
+                for (p, &o) in planes.iter_mut().zip(&vals) {
+                    p[idx] = o;
+                }
+            }
+        }
+    }
+    planes
+}
+
+/// [`sigma_planes_in`] compiled with AVX2 (see [`FibreMoments::sigma_planes`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sigma_planes_avx2(m: &FibreMoments, dirs: &[DVec3], region: VoxelBox) -> Vec<Vec<f32>> {
+    sigma_planes_in(m, dirs, region)
 }
 
 /// Expected fibre crossings toward several directions, interleaved per voxel so that one
@@ -232,7 +292,10 @@ impl DensityGrids {
         let dirs: Vec<DVec3> = directions.iter().map(|d| d.normalize()).collect();
         let k = dirs.len();
         // Each direction's values over `needed` only, in its voxel order (x fastest).
-        let fields: Vec<Vec<f32>> = dirs.par_iter().map(|&w| sweep(moments, w, layout.upstream_box(needed, w), needed)).collect();
+        let regions: Vec<VoxelBox> = dirs.iter().map(|&w| layout.upstream_box(needed, w)).collect();
+        let all = regions.iter().fold(needed, |a, &r| a.union(r));
+        let planes = moments.sigma_planes(&dirs, all, true);
+        let fields: Vec<Vec<f32>> = dirs.par_iter().zip(&planes).zip(&regions).map(|((&w, sigma), &region)| sweep(&layout, sigma, w, region, needed)).collect();
         // Interleaved over `needed` only (lookups read nothing else; the rest stays 0), voxel
         // by voxel so that the writes are contiguous.
         let mut n = vec![0f32; layout.voxel_count() * k];
@@ -378,6 +441,7 @@ impl DensityGrids {
 
 /// The splat of [`FibreMoments::build_in`]: every segment that can reach `region`, at points
 /// spaced at most one voxel apart along each axis, into `acc`.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
         let vol = l.cell.x * l.cell.y * l.cell.z;
@@ -386,32 +450,151 @@ fn splat_segments(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &
         // the world box of the region's centres grown by a cell.
         let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
         let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
+        // Per strand, its segments four at a time: the per-segment quantities (the length's
+        // square root, the divisions of the tangent, the start in voxel coordinates, the
+        // point spacing and the weight) side by side in vector lanes, with glam's operations
+        // written out per component in glam's order (so the values are the same bit for bit),
+        // then each segment's points in order.
+        const S: usize = SPLAT_BATCH;
+        let max = |a: f64, b: f64| if a > b { a } else { b };
         for s in 0..geom.strand_count() {
             let r = geom.radius[s];
-            for seg in geom.strand_points(s).windows(2) {
-                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
-                    continue;
+            let pts = geom.strand_points(s);
+            let nseg = pts.len().saturating_sub(1);
+            let mut first = 0;
+            while first < nseg {
+                let nb = (nseg - first).min(S);
+                let (mut d, mut len, mut t, mut c0, mut ext) = ([[0.0f64; S]; 3], [0.0f64; S], [[0.0f64; S]; 3], [[0.0f64; S]; 3], [0.0f64; S]);
+                for i in 0..S {
+                    // (Lanes past the strand's end repeat its last segment, unused.)
+                    let k = (first + i).min(nseg - 1);
+                    let (p0, p1) = (pts[k], pts[k + 1]);
+                    let dd = [p1.x - p0.x, p1.y - p0.y, p1.z - p0.z];
+                    let l2 = (dd[0] * dd[0]) + (dd[1] * dd[1]) + (dd[2] * dd[2]);
+                    len[i] = l2.sqrt();
+                    let p0a = [p0.x, p0.y, p0.z];
+                    for a in 0..3 {
+                        d[a][i] = dd[a];
+                        t[a][i] = dd[a] / len[i];
+                        c0[a][i] = (p0a[a] - l.lo[a]) / l.cell[a] - 0.5;
+                    }
+                    ext[i] = max(max(dd[0].abs() * inv_cell.x, dd[1].abs() * inv_cell.y), dd[2].abs() * inv_cell.z) * SPLAT_SAMPLES_PER_CELL;
                 }
-                let d = seg[1] - seg[0];
-                let len = d.length();
-                if len <= 0.0 {
-                    continue;
+                let mut mf = [1.0f64; S];
+                for i in 0..S {
+                    mf[i] = ceil_inline(ext[i]).max(1.0);
                 }
-                let t = d / len;
-                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
-                let a = 2.0 * r * len / (m as f64 * vol);
-                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
-                // Splat points in voxel coordinates: c0 + (q + 1/2) dc.
-                let c0 = l.coords(seg[0]);
-                let dc = d * inv_cell / m as f64;
-                // q as f64 counted in floats (exact: q < 2^53) saves the integer conversion.
-                let mut qf = 0.5;
-                for _ in 0..m {
-                    splat_point8(l, acc, c0 + dc * qf, &v);
-                    qf += 1.0;
+                let (mut w, mut dc) = ([0.0f64; S], [[0.0f64; S]; 3]);
+                for i in 0..S {
+                    let m = mf[i] as usize as f64;
+                    w[i] = 2.0 * r * len[i] / (m * vol);
+                    for a in 0..3 {
+                        dc[a][i] = d[a][i] * inv_cell[a] / m;
+                    }
+                }
+                for i in 0..nb {
+                    let k = first + i;
+                    let seg = [pts[k], pts[k + 1]];
+                    if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                        continue;
+                    }
+                    if len[i] <= 0.0 {
+                        continue;
+                    }
+                    let m = mf[i] as usize;
+                    let (a, tx, ty, tz) = (w[i], t[0][i], t[1][i], t[2][i]);
+                    let v = [a, a * tx * tx, a * ty * ty, a * tz * tz, a * tx * ty, a * tx * tz, a * ty * tz, 0.0].map(|x| x as f32);
+                    // Splat points in voxel coordinates: c0 + (q + 1/2) dc, in batches of four:
+                    // their floors, weights and voxel indices side by side, then their adds one
+                    // point after the other, in the order of the points as ever. q as f64
+                    // counted in floats (exact: q < 2^53) saves the integer conversion.
+                    let (c0i, dci) = (DVec3::new(c0[0][i], c0[1][i], c0[2][i]), DVec3::new(dc[0][i], dc[1][i], dc[2][i]));
+                    let mut qf = 0.5;
+                    let mut left = m;
+                    while left > 0 {
+                        let n = left.min(SPLAT_BATCH);
+                        splat_batch8(l, acc, c0i, dci, qf, n, &v);
+                        qf += n as f64;
+                        left -= n;
+                    }
+                }
+                first += nb;
+            }
+        }
+}
+
+/// Points per batch of [`splat_batch8`].
+const SPLAT_BATCH: usize = 4;
+
+/// [`splat_point8`] at the `n` <= [`SPLAT_BATCH`] points c0 + dc (qf + i), i < n, in that
+/// order, with the same values bit for bit: the floors, weights and indices (the same
+/// operations as `splat_point8`'s, per point) are formed for the batch together, where they
+/// vectorize, then each point's eight voxels receive its adds; a point outside the trick's range
+/// or the grid's interior takes `splat_point8` itself. (qf + i equals the qf that counting by
+/// ones reaches: small integers plus 1/2, exact.)
+// The lanes index several arrays at once, the clearest form for loops meant to vectorize.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn splat_batch8(l: &GridLayout, grid: &mut [Moments8], c0: DVec3, dc: DVec3, qf: f64, n: usize, v: &[f32; 8]) {
+    const B: usize = SPLAT_BATCH;
+    const LIM: f64 = (1u64 << 50) as f64;
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let (d0, d1, d2) = (l.dims[0] as i64, l.dims[1] as i64, l.dims[2] as i64);
+    let mut c = [[0.0f64; B]; 3];
+    for i in 0..B {
+        let q = qf + i as f64;
+        (c[0][i], c[1][i], c[2][i]) = (c0.x + dc.x * q, c0.y + dc.y * q, c0.z + dc.z * q);
+    }
+    // Per axis: the floor (as splat_point8's `fl`) and the weights [1 - f, f].
+    let mut w = [[[0.0f64; B]; 2]; 3];
+    let mut ind = [[0i64; B]; 3];
+    let mut ok = [true; B];
+    for a in 0..3 {
+        for i in 0..B {
+            let x = c[a][i];
+            let t = x + MAGIC;
+            // (Wrapping integer steps: a lane beyond the trick's range, or unused, computes
+            // garbage that is never read, and must not overflow.)
+            let (r, k) = (t - MAGIC, (t.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64));
+            let (b, k) = if r > x { (r - 1.0, k.wrapping_sub(1)) } else { (r, k) };
+            let f = x - b;
+            (w[a][0][i], w[a][1][i], ind[a][i]) = (1.0 - f, f, k);
+            let d = [d0, d1, d2][a];
+            ok[i] &= x.abs() < LIM && k >= 0 && k.wrapping_add(1) < d;
+        }
+    }
+    // The f32 weights of the eight voxels, (wx wy) wz as splat_point8 forms them.
+    let mut w8 = [[[[0f32; B]; 2]; 2]; 2];
+    for dk in 0..2 {
+        for dj in 0..2 {
+            for di in 0..2 {
+                for i in 0..B {
+                    w8[dk][dj][di][i] = ((w[0][di][i] * w[1][dj][i]) * w[2][dk][i]) as f32;
                 }
             }
         }
+    }
+    let (sy, sz) = (l.dims[0], l.dims[0] * l.dims[1]);
+    for i in 0..n {
+        if !ok[i] {
+            splat_point8(l, grid, DVec3::new(c[0][i], c[1][i], c[2][i]), v);
+            continue;
+        }
+        let i0 = ((ind[2][i] * d1 + ind[1][i]) * d0 + ind[0][i]) as usize;
+        for dk in 0..2 {
+            for dj in 0..2 {
+                let row = i0 + dk * sz + dj * sy;
+                let (w0, w1) = (w8[dk][dj][0][i], w8[dk][dj][1][i]);
+                let pair = &mut grid[row..row + 2];
+                for (a, b) in pair[0].0.iter_mut().zip(v) {
+                    *a += w0 * b;
+                }
+                for (a, b) in pair[1].0.iter_mut().zip(v) {
+                    *a += w1 * b;
+                }
+            }
+        }
+    }
 }
 
 /// [`splat_segments`] compiled with AVX (see [`FibreMoments::build_in`]).
@@ -602,8 +785,9 @@ fn sweep_steps(l: &GridLayout, w: DVec3) -> Option<SweepSteps> {
 /// voxels of padding on each side, so that the taps need no bounds tests (a tap outside the
 /// region reads 0, as an empty voxel; adding 0 changes no sum) and the rows run contiguously.
 /// The arithmetic per voxel is the plain form's of the tests (`sweep_plain`), bit for bit.
-fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<f32> {
-    let l = &m.layout;
+/// `sigma` is the direction's plane of [`FibreMoments::sigma_planes`] (grid-indexed, computed
+/// over `region` at least).
+fn sweep(l: &GridLayout, sigma: &[f32], w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<f32> {
     let ext = |bx: &VoxelBox, ax: usize| bx.hi[ax] + 1 - bx.lo[ax];
     let mut out = vec![0f32; ext(&needed, 0) * ext(&needed, 1) * ext(&needed, 2)];
     let Some(SweepSteps { axis: a, b, c, delta, db, dc, tb, tc }) = sweep_steps(l, w) else { return out };
@@ -628,7 +812,7 @@ fn sweep(m: &FibreMoments, w: DVec3, region: VoxelBox, needed: VoxelBox) -> Vec<
             let row = (icl + PAD) * wd + PAD;
             let g = ia * stride[a] + (region.lo[c] + icl) * stride[c] + region.lo[b] * stride[b];
             for (ibl, o) in s_cur[row..row + nb].iter_mut().enumerate() {
-                *o = m.sigma_at(g + ibl * stride[b], w);
+                *o = sigma[g + ibl * stride[b]];
             }
         }
         for icl in 0..nc {
@@ -793,7 +977,8 @@ mod tests {
             for needed in [full, small] {
                 let region = layout.upstream_box(needed, w);
                 let plain = sweep_plain(&layout, &sigma_plain(&m, w, region), w, region);
-                let fast = sweep(&m, w, region, needed);
+                let planes = m.sigma_planes(&[w], region, true);
+                let fast = sweep(&layout, &planes[0], w, region, needed);
                 let mut i = 0;
                 for k in needed.lo[2]..=needed.hi[2] {
                     for j in needed.lo[1]..=needed.hi[1] {
@@ -806,6 +991,44 @@ mod tests {
                     }
                 }
                 assert_eq!(i, fast.len());
+            }
+        }
+        assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
+    }
+
+    #[test]
+    fn sigma_planes_equal_the_per_voxel_sigma_bit_for_bit() {
+        // The one-pass planes (AVX2 and baseline) against `sigma_at` per voxel and direction,
+        // over the whole grid and a box (0 outside it), for axis-parallel, grazing and random
+        // directions.
+        let g = slab(600, 21);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let m = FibreMoments::build(&g, layout);
+        let mut rng = Rng::new(22, 0);
+        let mut dirs = vec![DVec3::X, -DVec3::Y, DVec3::Z, DVec3::new(1.0, 1e-9, 0.0).normalize()];
+        for _ in 0..17 {
+            dirs.push(crate::sampling::uniform_sphere(rng.uniform(), rng.uniform()));
+        }
+        let boxes = [layout.full_box(), VoxelBox { lo: [2, 3, 1], hi: [layout.dims[0] - 4, layout.dims[1] / 2, layout.dims[2] - 2] }];
+        let mut nonzero = 0;
+        for bx in boxes {
+            for allow_avx in [true, false] {
+                let planes = m.sigma_planes(&dirs, bx, allow_avx);
+                assert_eq!(planes.len(), dirs.len());
+                for (p, &w) in planes.iter().zip(&dirs) {
+                    assert_eq!(p.len(), layout.voxel_count());
+                    for k in 0..layout.dims[2] {
+                        for j in 0..layout.dims[1] {
+                            for i in 0..layout.dims[0] {
+                                let idx = layout.index(i, j, k);
+                                let inside = (0..3).all(|a| (bx.lo[a]..=bx.hi[a]).contains(&[i, j, k][a]));
+                                let want = if inside { m.sigma_at(idx, w) } else { 0.0 };
+                                assert_eq!(p[idx].to_bits(), want.to_bits(), "w {w} voxel ({i}, {j}, {k}) avx {allow_avx}");
+                                nonzero += (want > 0.0) as usize;
+                            }
+                        }
+                    }
+                }
             }
         }
         assert!(nonzero > 100_000, "too few non-empty voxels to test: {nonzero}");
@@ -857,6 +1080,107 @@ mod tests {
             touched += (x.0[0] != 0.0) as usize;
         }
         assert!(touched * 10 > l.voxel_count() * 9, "{touched} of {}", l.voxel_count());
+    }
+
+    /// The segment loop of the splat as it was at the start of session 6 (one segment, then
+    /// one point, at a time, with glam's vector operations), the reference of the test below.
+    fn splat_segments_before_session6(geom: &FiberGeometry, l: &GridLayout, region: VoxelBox, acc: &mut [Moments8]) {
+        let vol = l.cell.x * l.cell.y * l.cell.z;
+        let inv_cell = DVec3::ONE / l.cell;
+        let centre = |i: [usize; 3]| l.lo + (DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) + 0.5) * l.cell;
+        let (reach_lo, reach_hi) = (centre(region.lo) - l.cell, centre(region.hi) + l.cell);
+        for s in 0..geom.strand_count() {
+            let r = geom.radius[s];
+            for seg in geom.strand_points(s).windows(2) {
+                if seg[0].max(seg[1]).cmplt(reach_lo).any() || seg[0].min(seg[1]).cmpgt(reach_hi).any() {
+                    continue;
+                }
+                let d = seg[1] - seg[0];
+                let len = d.length();
+                if len <= 0.0 {
+                    continue;
+                }
+                let t = d / len;
+                let m = ceil_inline((d.abs() * inv_cell).max_element() * SPLAT_SAMPLES_PER_CELL).max(1.0) as usize;
+                let a = 2.0 * r * len / (m as f64 * vol);
+                let v = [a, a * t.x * t.x, a * t.y * t.y, a * t.z * t.z, a * t.x * t.y, a * t.x * t.z, a * t.y * t.z, 0.0].map(|x| x as f32);
+                let c0 = l.coords(seg[0]);
+                let dc = d * inv_cell / m as f64;
+                let mut qf = 0.5;
+                for _ in 0..m {
+                    splat_point8(l, acc, c0 + dc * qf, &v);
+                    qf += 1.0;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_session6_splat_equals_its_start_of_session_form_bit_for_bit() {
+        // Segments four at a time and points four at a time (AVX2 and baseline builds) against
+        // one at a time, over the whole grid and a region, on a slab with strands of 1 to 9
+        // points (so every remainder of four), zero-length and long segments.
+        let mut rng = Rng::new(31, 0);
+        let mut g = slab(300, 32);
+        for n in 1..=9 {
+            let x = 2.0 * rng.uniform();
+            let mut pts: Vec<DVec3> = (0..n).map(|i| DVec3::new(x + 0.05 * i as f64, -1.0 + 0.23 * i as f64, -0.5 * rng.uniform())).collect();
+            if n > 3 {
+                pts[2] = pts[1]; // zero length
+            }
+            let t: Vec<f64> = (0..n).map(|i| i as f64 / n.max(2) as f64).collect();
+            g.push_strand(&pts, &t, 0.004);
+        }
+        g.push_strand(&[DVec3::new(0.0, -1.0, -1.0), DVec3::new(2.0, 1.0, 0.0)], &[0.0, 1.0], 0.004);
+        let layout = GridLayout::fit(&g, 20_000, 8).unwrap();
+        let small = layout.lookup_box(DVec3::new(0.8, -0.2, -0.6), DVec3::new(1.1, 0.1, -0.3));
+        for region in [layout.full_box(), small] {
+            let mut want = vec![Moments8::default(); layout.voxel_count()];
+            splat_segments_before_session6(&g, &layout, region, &mut want);
+            for allow_avx in [true, false] {
+                let got = FibreMoments::build_in_with(&g, layout, region, allow_avx);
+                let mut nonzero = 0;
+                for (x, y) in got.data.iter().zip(&want) {
+                    assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits), "avx {allow_avx}");
+                    nonzero += (y.0[0] != 0.0) as usize;
+                }
+                assert!(nonzero > 500, "{nonzero}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_batched_splat_equals_point_by_point_bit_for_bit() {
+        // Batches of 1-4 points along random steps starting inside, at the edges of and outside
+        // a small grid (and far beyond the rounding trick's range), against splat_point8 at the
+        // same points in the same order, AVX2 build and baseline alike (the batch is inlined
+        // into both; here the baseline).
+        let g = slab(20, 5);
+        let l = GridLayout::fit(&g, 2_000, 8).unwrap();
+        let (mut a, mut b) = (vec![Moments8::default(); l.voxel_count()], vec![Moments8::default(); l.voxel_count()]);
+        let mut rng = Rng::new(15, 0);
+        let d = DVec3::new(l.dims[0] as f64, l.dims[1] as f64, l.dims[2] as f64);
+        let mut outside = 0;
+        for it in 0..30_000 {
+            let mut c0 = DVec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * (d + 4.0) - 2.0;
+            if it % 13 == 0 {
+                c0.y = 3e15 * (rng.uniform() - 0.5);
+            }
+            let dc = DVec3::new(rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5) * 2.0;
+            let n = 1 + it % SPLAT_BATCH;
+            let qf = 0.5 + (it % 3) as f64;
+            let v = [0, 1, 2, 3, 4, 5, 6, 7].map(|i| if i == 7 { 0.0 } else { (rng.uniform() - 0.3) as f32 });
+            splat_batch8(&l, &mut a, c0, dc, qf, n, &v);
+            for i in 0..n {
+                let c = c0 + dc * (qf + i as f64);
+                outside += (c.min_element() < 0.0 || c.cmpge(d - 1.0).any()) as usize;
+                splat_point8(&l, &mut b, c, &v);
+            }
+        }
+        assert!(outside > 1000, "{outside}");
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.0.map(f32::to_bits), y.0.map(f32::to_bits));
+        }
     }
 
     #[test]
