@@ -274,12 +274,8 @@ impl Averages {
     /// mean number of forward crossings 1/(1 - a_f^2) diverges; it is clamped to +-pi/2, the
     /// range of theta_h.
     pub fn backscatter(&self, d_b: f64) -> Backscatter {
-        let a_b = self.a_b.clamp(0.0, 1.0);
-        let a_f = self.a_f.clamp(0.0, 1.0 - a_b);
-        let x = a_f * a_f;
-        let y = (1.0 - x).max(ONE_MINUS_AF2_MIN);
+        let (big_a, a_b, x, y) = self.backscatter_parts();
         let ab2 = a_b * a_b;
-        let big_a = a_b * x / y + ab2 * a_b * x / (y * y * y);
         let delta = self.alpha_b * (1.0 - 2.0 * ab2 / (y * y))
             + self.alpha_f * (2.0 * y * y + 4.0 * x * ab2) / (y * y * y);
         let bf2 = self.beta_f_sq.max(0.0);
@@ -292,6 +288,23 @@ impl Averages {
             delta_b: delta.clamp(-FRAC_PI_2, FRAC_PI_2),
             sigma_b: sigma,
         }
+    }
+
+    /// A_b of [`Averages::backscatter`] alone (it does not depend on d_b): the ambient needs
+    /// only the energy for two of its channels. The same operations, so the same bits.
+    pub fn backscatter_energy(&self) -> f64 {
+        self.backscatter_parts().0
+    }
+
+    /// (A_b, the clamped a_b, a_f^2 and 1 - a_f^2 with its guard) shared by the two above.
+    #[inline]
+    fn backscatter_parts(&self) -> (f64, f64, f64, f64) {
+        let a_b = self.a_b.clamp(0.0, 1.0);
+        let a_f = self.a_f.clamp(0.0, 1.0 - a_b);
+        let x = a_f * a_f;
+        let y = (1.0 - x).max(ONE_MINUS_AF2_MIN);
+        let ab2 = a_b * a_b;
+        (a_b * x / y + ab2 * a_b * x / (y * y * y), a_b, x, y)
     }
 }
 
@@ -592,7 +605,9 @@ fn locate(x: f64, lo: f64, hi: f64, n: usize) -> (usize, f64) {
         return (0, f64::NAN);
     }
     let u = u.clamp(0.0, (n - 1) as f64);
-    let k = (u.floor() as usize).min(n - 2);
+    // u >= 0 and not NaN here, so truncation is floor (f64::floor is a libm call on baseline
+    // x86-64; the dual-scattering lookups make several per shading point).
+    let k = (u as usize).min(n - 2);
     (k, u - k as f64)
 }
 

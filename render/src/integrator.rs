@@ -1106,8 +1106,8 @@ fn ambient_n<const N: usize>(scene: &RenderScene, settings: &RenderSettings, gri
         if dual {
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
             // (dual_scattering.rs).
-            let bs = if c == 1 { bs_g } else { av.backscatter(ds.d_b) };
-            out[c] += ds.d_b * 4.0 * bs.a_b * o[2];
+            let big_a = if c == 1 { bs_g.a_b } else { av.backscatter_energy() };
+            out[c] += ds.d_b * 4.0 * big_a * o[2];
         }
     }
     out
