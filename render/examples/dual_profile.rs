@@ -224,6 +224,49 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
     println!("components over {} camera rays, {} hits (one thread):", rays.len(), hits.len());
     let _ = t0;
     println!("  camera ray: {cam_us:.2} us per ray");
+    // The same rays a pixel at a time (one traversal per pixel's bundle, as trace_pixel), and
+    // at --spp rays a pixel when that is not 4 (the jitter of this section, not the image's
+    // Sobol points); each checked hit for hit against the per-ray pass.
+    let spp = std::env::args().skip_while(|a| a != "--spp").nth(1).and_then(|v| v.parse::<usize>().ok()).unwrap_or(4).clamp(1, 1024);
+    let mut sets = vec![(4usize, rays.clone())];
+    if spp != 4 {
+        let mut rng = melanin_render::sampling::Rng::new(7, 1);
+        let mut r = Vec::with_capacity(rays.len() / 4 * spp);
+        for y in 0..cam.height {
+            for x in 0..cam.width {
+                for _ in 0..spp {
+                    r.push(cam.ray(x as f64 + rng.uniform(), y as f64 + rng.uniform()));
+                }
+            }
+        }
+        sets.push((spp, r));
+    }
+    for (k, set) in &sets {
+        let per_ray: Vec<_> = set.iter().map(|&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None)).collect();
+        let mut differ = 0usize;
+        for (px, want) in set.chunks(*k).zip(per_ray.chunks(*k)) {
+            scene.bvh.intersect_bundle(px, |i, h| differ += (h != want[i]) as usize);
+        }
+        if *k != 4 {
+            let us = best(&|| {
+                let t0 = Instant_now();
+                let n = set.iter().filter(|&&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).is_some()).count();
+                std::hint::black_box(n);
+                per(t0, set.len())
+            });
+            println!("  camera ray at {k} a pixel: {us:.2} us per ray");
+        }
+        let us = best(&|| {
+            let t0 = Instant_now();
+            let mut n = 0usize;
+            for px in set.chunks(*k) {
+                scene.bvh.intersect_bundle(px, |_, h| n += h.is_some() as usize);
+            }
+            std::hint::black_box(n);
+            per(t0, set.len())
+        });
+        println!("  camera rays per pixel ({k} a pixel, one intersect_bundle each): {us:.2} us per ray; {differ} of {} differ from the per-ray hits ({} nodes: {:.1} MB of projected boxes)", set.len(), scene.bvh.node_count(), scene.bvh.node_count() as f64 * 40e-6);
+    }
     let ex: Vec<_> = hits.iter().map(|(h, _)| scene.bvh.self_exclusion(h.strand, h.segment, h.point, light)).collect();
     let us = best(&|| {
         let t0 = Instant_now();

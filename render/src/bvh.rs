@@ -104,17 +104,66 @@ impl Capsule {
     /// so the ray's intersection is one interval spanning the pieces' intervals.
     #[inline]
     fn interval(&self, o: DVec3, dir: DVec3) -> Option<(f64, f64)> {
-        // Early out: the whole capsule lies within distance r of the segment's infinite axis
-        // line, so a ray line farther than r from that line misses it. One cross product
-        // rejects most of the BVH's candidate capsules before the three quadratics below.
+        let (n, rr) = self.axis_test(dir);
+        if rr.is_some_and(|rr| Capsule::axis_rejects(self.p0, o, n, rr)) {
+            return None;
+        }
+        self.interval_pieces(o, dir)
+    }
+
+    /// The early out of [`Capsule::interval`] for direction `dir`: the whole capsule lies
+    /// within distance r of the segment's infinite axis line, so a ray line farther than r from
+    /// that line misses it. One cross product rejects most of the BVH's candidate capsules
+    /// before the three quadratics. Returns the normal n = dir x d and the bound on
+    /// ((o - p0) . n)^2 (None when the ray is parallel to the axis: no early out). Split out so
+    /// that parallel rays ([`Bvh::intersect_bundle`]) compute it once per capsule with the very
+    /// same operations.
+    #[inline]
+    fn axis_test(&self, dir: DVec3) -> (DVec3, Option<f64>) {
         let n = dir.cross(self.d);
         let nn = n.length_squared();
-        if nn > 1e-24 * dir.length_squared() * self.d.length_squared() {
-            let m = (o - self.p0).dot(n);
-            if m * m > self.r * self.r * nn * (1.0 + 1e-12) {
-                return None;
-            }
+        let rr = (nn > 1e-24 * dir.length_squared() * self.d.length_squared()).then_some(self.r * self.r * nn * (1.0 + 1e-12));
+        (n, rr)
+    }
+
+    #[inline]
+    fn axis_rejects(p0: DVec3, o: DVec3, n: DVec3, rr: f64) -> bool {
+        let m = (o - p0).dot(n);
+        m * m > rr
+    }
+
+    /// The closest-hit tie key: (strand, segment) as one integer.
+    #[inline]
+    fn key(&self) -> u64 {
+        (self.strand as u64) << 32 | self.seg as u64
+    }
+
+    /// [`Capsule::interval`] without its early out.
+    #[inline]
+    fn interval_pieces(&self, o: DVec3, dir: DVec3) -> Option<(f64, f64)> {
+        self.interval_along(&self.along(dir), o, dir)
+    }
+
+    /// The parts of the interval that depend on the direction only (computed once per capsule
+    /// for a bundle of parallel rays; [`Capsule::interval`] computes them per ray: the same
+    /// operations either way, so the same bits).
+    #[inline]
+    fn along(&self, dir: DVec3) -> Along {
+        let a = dir.length_squared();
+        let dd = self.d.length_squared();
+        if dd <= 0.0 {
+            return Along { a, cyl: None };
         }
+        let axis = self.d / dd.sqrt();
+        // Components perpendicular to the axis.
+        let dir_p = dir - axis * dir.dot(axis);
+        Along { a, cyl: Some((axis, dir_p, dir_p.length_squared(), dd.sqrt(), dir.dot(axis))) }
+    }
+
+    /// The interval given [`Capsule::along`]`(dir)`: the union of a finite cylinder and two
+    /// end spheres is convex, so the ray's intersection is one interval spanning the pieces'.
+    #[inline]
+    fn interval_along(&self, al: &Along, o: DVec3, dir: DVec3) -> Option<(f64, f64)> {
         let mut lo = f64::INFINITY;
         let mut hi = f64::NEG_INFINITY;
         let mut add = |iv: Option<(f64, f64)>| {
@@ -123,16 +172,27 @@ impl Capsule {
                 hi = hi.max(b);
             }
         };
-        add(sphere_interval(o, dir, self.p0, self.r));
-        add(sphere_interval(o, dir, self.p0 + self.d, self.r));
-        add(cylinder_interval(o, dir, self.p0, self.d, self.r));
+        add(sphere_interval(o, dir, al.a, self.p0, self.r));
+        add(sphere_interval(o, dir, al.a, self.p0 + self.d, self.r));
+        if let Some(cyl) = al.cyl {
+            add(cylinder_interval(o, cyl, self.p0, self.r));
+        }
         (lo <= hi).then_some((lo, hi))
     }
 }
 
-fn sphere_interval(o: DVec3, dir: DVec3, c: DVec3, r: f64) -> Option<(f64, f64)> {
+/// The direction-only parts of a capsule's interval: |dir|^2, and for a segment of nonzero
+/// length (axis, dir perpendicular to the axis, its squared length, |d|, dir . axis).
+#[derive(Clone, Copy)]
+struct Along {
+    a: f64,
+    cyl: Option<(DVec3, DVec3, f64, f64, f64)>,
+}
+
+/// `a` = |dir|^2.
+#[inline]
+fn sphere_interval(o: DVec3, dir: DVec3, a: f64, c: DVec3, r: f64) -> Option<(f64, f64)> {
     let m = o - c;
-    let a = dir.length_squared();
     let b = m.dot(dir);
     // Subtracting the projection first keeps the discriminant accurate for distant origins.
     let perp = m - dir * (b / a);
@@ -146,18 +206,12 @@ fn sphere_interval(o: DVec3, dir: DVec3, c: DVec3, r: f64) -> Option<(f64, f64)>
 }
 
 /// Interval of the ray inside the finite cylinder of axis p0 -> p0 + d (no end caps needed:
-/// the spheres of the capsule cover the ends).
-fn cylinder_interval(o: DVec3, dir: DVec3, p0: DVec3, d: DVec3, r: f64) -> Option<(f64, f64)> {
-    let dd = d.length_squared();
-    if dd <= 0.0 {
-        return None;
-    }
-    let axis = d / dd.sqrt();
+/// the spheres of the capsule cover the ends), given (axis, dir_p, |dir_p|^2, |d|, dir . axis)
+/// of [`Capsule::along`].
+#[inline]
+fn cylinder_interval(o: DVec3, (axis, dir_p, a, len, nd): (DVec3, DVec3, f64, f64, f64), p0: DVec3, r: f64) -> Option<(f64, f64)> {
     let m = o - p0;
-    // Components perpendicular to the axis.
-    let dir_p = dir - axis * dir.dot(axis);
     let m_p = m - axis * m.dot(axis);
-    let a = dir_p.length_squared();
     let (mut t0, mut t1);
     if a <= 1e-300 {
         // Parallel to the axis: inside the infinite cylinder for all t or never.
@@ -179,9 +233,7 @@ fn cylinder_interval(o: DVec3, dir: DVec3, p0: DVec3, d: DVec3, r: f64) -> Optio
         t1 = tc + h;
     }
     // Slab 0 <= (m + t dir) . axis <= |d|.
-    let len = dd.sqrt();
     let md = m.dot(axis);
-    let nd = dir.dot(axis);
     if nd.abs() <= 1e-300 {
         if md < 0.0 || md > len {
             return None;
@@ -278,7 +330,57 @@ pub struct Bvh {
     geometry: FiberGeometry,
     prims: Vec<Capsule>,
     nodes: Vec<Node>,
+    /// [`Bvh::intersect_bundle`]'s node boxes projected along the first direction it traced.
+    projected: std::sync::OnceLock<Projected>,
 }
+
+/// Node boxes projected along a direction `dir` for bundles of parallel rays: per node
+/// [u_lo, u_hi, v_lo, v_hi, near] with u, v the coordinates across `dir` (on the unit vectors
+/// `e1`, `e2`) and near the smallest p . dir over the box, each widened by `margin` (near by
+/// margin |dir|): the rounding allowance of the boxes' side, 1e-6 of the largest coordinate
+/// of the hierarchy, far above the projections' and the capsule quadratics' rounding (about
+/// 1e-16, and sqrt(1e-16 scale radius) for a grazing ray) and far below a fibre's width.
+/// `nodes` empty: project on the fly ([`Projected::project`]).
+struct Projected {
+    dir: DVec3,
+    e1: DVec3,
+    e2: DVec3,
+    margin: f64,
+    nodes: Vec<[f64; 5]>,
+}
+
+impl Projected {
+    fn new(nodes: &[Node], dir: DVec3) -> Projected {
+        let a = dir.abs();
+        let axis = if a.x <= a.y && a.x <= a.z {
+            DVec3::X
+        } else if a.y <= a.z {
+            DVec3::Y
+        } else {
+            DVec3::Z
+        };
+        let e1 = dir.cross(axis).normalize();
+        let e2 = dir.cross(e1).normalize();
+        let scale = nodes.first().map_or(0.0, |n| n.bounds.lo.abs().max(n.bounds.hi.abs()).max_element());
+        let mut p = Projected { dir, e1, e2, margin: 1e-6 * scale + 1e-300, nodes: Vec::new() };
+        p.nodes = nodes.iter().map(|n| p.project(&n.bounds)).collect();
+        p
+    }
+
+    #[inline]
+    fn project(&self, b: &Aabb) -> [f64; 5] {
+        let c = (b.lo + b.hi) * 0.5;
+        let h = (b.hi - b.lo) * 0.5;
+        let m = self.margin;
+        let (cu, hu) = (c.dot(self.e1), h.dot(self.e1.abs()) + m);
+        let (cv, hv) = (c.dot(self.e2), h.dot(self.e2.abs()) + m);
+        let near = c.dot(self.dir) - h.dot(self.dir.abs()) - m * self.dir.length();
+        [cu - hu, cu + hu, cv - hv, cv + hv, near]
+    }
+}
+
+/// Rays per traversal of [`Bvh::intersect_bundle`] (the width of its ray masks).
+pub const BUNDLE: usize = 64;
 
 const BINS: usize = 16;
 const MAX_LEAF: usize = 4;
@@ -321,7 +423,7 @@ impl Bvh {
             flatten(root, 0, &mut nodes);
         }
         let prims: Vec<Capsule> = order.iter().map(|&(i, _)| prims[i as usize]).collect();
-        Bvh { geometry, prims, nodes }
+        Bvh { geometry, prims, nodes, projected: std::sync::OnceLock::new() }
     }
 
     pub fn geometry(&self) -> &FiberGeometry {
@@ -334,13 +436,21 @@ impl Bvh {
 
     /// Closest fibre entry along o + t dir with t in (tmin, tmax). `dir` need not be unit (t is
     /// then in units of |dir|).
+    ///
+    /// Tie rule: among capsules entered at exactly the same t the one with the smaller
+    /// (strand, segment) wins, so the result is the minimum of (t_in, strand, segment) over the
+    /// capsules entered and does not depend on the traversal order. (Consecutive capsules of a
+    /// strand share an end sphere: a ray through the joint's sphere enters both at the same t,
+    /// and then the segment nearer the root wins.) [`Bvh::intersect_bundle`] follows the same
+    /// rule and returns the same hits.
     pub fn intersect(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>) -> Option<Hit> {
         let mut best_t = tmax;
         let mut best: Option<u32> = None;
         self.traverse(o, dir, tmin, &mut best_t, |pi, t_lim| {
             let c = &self.prims[pi];
             let (t_in, _) = c.interval(o, dir)?;
-            if t_in <= tmin || t_in >= t_lim {
+            // (The rule of `closer`, with the best's key looked up only at a tie.)
+            if t_in <= tmin || !(t_in < t_lim || (t_in == t_lim && best.is_some_and(|b| c.key() < self.prims[b as usize].key()))) {
                 return None;
             }
             if let Some(e) = exclude {
@@ -351,15 +461,20 @@ impl Bvh {
             best = Some(pi as u32);
             Some(t_in)
         });
-        let c = &self.prims[best? as usize];
-        let point = o + dir * best_t;
+        Some(self.hit_record(best? as usize, o, dir, best_t))
+    }
+
+    /// The hit record of capsule `pi` entered at `t` along o + t dir.
+    fn hit_record(&self, pi: usize, o: DVec3, dir: DVec3, t_hit: f64) -> Hit {
+        let c = &self.prims[pi];
+        let point = o + dir * t_hit;
         let s = ((point - c.p0).dot(c.d) / c.d.length_squared().max(1e-300)).clamp(0.0, 1.0);
         let strand = c.strand as usize;
         let seg = c.seg as usize;
         let base = self.geometry.offsets[strand] + seg;
         let t = self.geometry.t[base] * (1.0 - s) + self.geometry.t[base + 1] * s;
-        Some(Hit {
-            distance: best_t,
+        Hit {
+            distance: t_hit,
             strand,
             segment: seg,
             s,
@@ -367,7 +482,204 @@ impl Bvh {
             tangent: self.geometry.tangent(strand, seg, s),
             point,
             axis_point: c.p0 + c.d * s,
-        })
+        }
+    }
+
+    /// The closest hits of a bundle of rays, `out(i, hit)` called once per ray in order with
+    /// exactly what `intersect(o_i, d_i, 0.0, f64::INFINITY, None)` returns (the same tie
+    /// rule, the same capsule arithmetic). Any number of rays (traced in bundles of
+    /// [`BUNDLE`]).
+    ///
+    /// Bundles of parallel rays (bitwise-equal directions: an orthographic camera's samples)
+    /// take one traversal: a node is visited for the rays whose origin lies in its box's
+    /// projection along the direction (a conservative rectangle, widened by a rounding margin)
+    /// and whose best hit so far is not nearer than the box's nearest depth; children are
+    /// visited nearer first, and a subtree is dropped once every ray of the bundle has a hit
+    /// nearer than it. Leaves test each capsule's axis distance once per capsule and ray (the
+    /// early out of the capsule interval, its cross product computed once per capsule), then
+    /// the exact interval. Other bundles (a perspective camera's rays) are traced one ray at a
+    /// time with [`Bvh::intersect`].
+    ///
+    /// The result is the minimum of (t_in, strand, segment) over every capsule a ray enters,
+    /// as [`Bvh::intersect`]'s; the two can differ only where `intersect`'s slab test and the
+    /// capsule's quadratic disagree by rounding (a ray grazing a capsule where it touches its
+    /// box, to about 1e-16 relative), which the bundle's margins include and the slab test may
+    /// not.
+    pub fn intersect_bundle(&self, rays: &[(DVec3, DVec3)], mut out: impl FnMut(usize, Option<Hit>)) {
+        for (ci, chunk) in rays.chunks(BUNDLE).enumerate() {
+            let mut best = [(f64::INFINITY, u32::MAX); BUNDLE];
+            let d = chunk[0].1;
+            let parallel = d.is_finite() && d.length_squared() > 0.0 && chunk.iter().all(|r| r.1 == d && r.0.is_finite());
+            let traced = self.nodes.is_empty() || (parallel && self.bundle_parallel(chunk, &mut best));
+            for (i, &(o, d)) in chunk.iter().enumerate() {
+                let hit = if traced {
+                    (best[i].1 != u32::MAX).then(|| self.hit_record(best[i].1 as usize, o, d, best[i].0))
+                } else {
+                    self.intersect(o, d, 0.0, f64::INFINITY, None)
+                };
+                out(ci * BUNDLE + i, hit);
+            }
+        }
+    }
+
+    /// One traversal for up to [`BUNDLE`] rays of one direction (see [`Bvh::intersect_bundle`]):
+    /// `best[i]` gets ray i's closest (t_in, primitive), primitive u32::MAX for a miss. False
+    /// when the traversal stack overflowed (the caller then traces the rays one by one).
+    fn bundle_parallel(&self, rays: &[(DVec3, DVec3)], best: &mut [(f64, u32); BUNDLE]) -> bool {
+        let n = rays.len();
+        debug_assert!((1..=BUNDLE).contains(&n));
+        let d = rays[0].1;
+        let dd = d.length_squared();
+        let d_len = dd.sqrt();
+        // The node boxes projected along d: cached for the first direction traced (an
+        // orthographic camera's one direction), projected per visit for any other.
+        let cache = self.projected.get_or_init(|| Projected::new(&self.nodes, d));
+        let fresh;
+        let proj = if cache.dir == d {
+            cache
+        } else {
+            fresh = Projected { nodes: Vec::new(), ..Projected::new(&self.nodes[..1], d) };
+            &fresh
+        };
+        let (e1, e2) = (proj.e1, proj.e2);
+        // Projections u, v across the direction, depth s along it; lim[i] = s[i] + best_t[i] dd
+        // (+ the margin) is the depth (in units of p . d) beyond which ray i needs nothing.
+        let mut u = [(0.0, 0.0); BUNDLE];
+        let mut v = [(0.0, 0.0); BUNDLE];
+        let mut s = [0.0; BUNDLE];
+        let mut lim = [f64::INFINITY; BUNDLE];
+        let mut key = [u64::MAX; BUNDLE];
+        let mut scale = 0.0f64;
+        for &(o, _) in rays {
+            scale = scale.max(o.abs().max_element());
+        }
+        if !scale.is_finite() {
+            return false;
+        }
+        // The rays' rounding margin (the boxes carry theirs, see `Projected`).
+        let m_o = 1e-6 * scale;
+        let m_od = m_o * d_len;
+        for (i, &(o, _)) in rays.iter().enumerate() {
+            let (ou, ov) = (o.dot(e1), o.dot(e2));
+            (u[i], v[i], s[i]) = ((ou - m_o, ou + m_o), (ov - m_o, ov + m_o), o.dot(d));
+        }
+        let m_uv = proj.margin + m_o;
+        let m_depth = proj.margin * d_len;
+        // Which of the rays in `mask` may meet node `ni`'s box, and its nearest depth.
+        let test = |ni: u32, mask: u64, lim: &[f64; BUNDLE]| -> (u64, f64) {
+            let b = if proj.nodes.is_empty() { proj.project(&self.nodes[ni as usize].bounds) } else { proj.nodes[ni as usize] };
+            let mut hit = 0u64;
+            let mut bits = mask;
+            while bits != 0 {
+                let i = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                if b[0] <= u[i].1 && b[1] >= u[i].0 && b[2] <= v[i].1 && b[3] >= v[i].0 && b[4] <= lim[i] {
+                    hit |= 1 << i;
+                }
+            }
+            (hit, b[4])
+        };
+        let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+        let (mut mask, _) = test(0, all, &lim);
+        if mask == 0 {
+            return true;
+        }
+        let mut stack = [(0u32, 0u64, 0.0f64); 64];
+        let mut sp = 0usize;
+        let mut node = 0u32;
+        loop {
+            let nd = &self.nodes[node as usize];
+            if nd.count > 0 {
+                for pi in nd.first..nd.first + nd.count {
+                    let c = &self.prims[pi as usize];
+                    let (nrm, rr) = c.axis_test(d);
+                    let al = c.along(d);
+                    let ck = c.key();
+                    // The capsule's nearest depth: no ray whose best is nearer needs it.
+                    let z0 = c.p0.dot(d);
+                    let dz = c.d.dot(d);
+                    let near = z0.min((c.p0 + c.d).dot(d)) - c.r * d_len - m_depth;
+                    // Per ray, a tighter bound: a capsule point on ray i lies within r of an
+                    // axis point whose projection across d is within r of the ray's (u, v):
+                    // the axis parameter is within (r + margin) / |D| of the projected
+                    // closest point, and the depth is linear along the axis.
+                    let (pu, pv) = (c.p0.dot(e1), c.p0.dot(e2));
+                    let (du, dv) = (c.d.dot(e1), c.d.dot(e2));
+                    let d2 = du * du + dv * dv;
+                    let proj = (d2 > 1e-12 * c.d.length_squared()).then(|| (1.0 / d2, (c.r + m_uv) / d2.sqrt()));
+                    let mut bits = mask;
+                    while bits != 0 {
+                        let i = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        if near > lim[i] {
+                            continue;
+                        }
+                        let o = rays[i].0;
+                        if rr.is_some_and(|rr| Capsule::axis_rejects(c.p0, o, nrm, rr)) {
+                            continue;
+                        }
+                        if let Some((inv_d2, w)) = proj {
+                            let sc = ((0.5 * (u[i].0 + u[i].1) - pu) * du + (0.5 * (v[i].0 + v[i].1) - pv) * dv) * inv_d2;
+                            let sg = if dz >= 0.0 { (sc - w).clamp(0.0, 1.0) } else { (sc + w).clamp(0.0, 1.0) };
+                            if z0 + sg * dz - c.r * d_len - m_depth > lim[i] {
+                                continue;
+                            }
+                        }
+                        let Some((t_in, _)) = c.interval_along(&al, o, d) else { continue };
+                        if t_in <= 0.0 || !closer(t_in, ck, best[i].0, (key[i] != u64::MAX).then_some(key[i])) {
+                            continue;
+                        }
+                        best[i] = (t_in, pi);
+                        key[i] = ck;
+                        lim[i] = s[i] + t_in * dd + m_od;
+                    }
+                }
+            } else {
+                let (l, r) = (nd.first, nd.first + 1);
+                let (ml, nl) = test(l, mask, &lim);
+                let (mr, nr) = test(r, mask, &lim);
+                let next = match (ml != 0, mr != 0) {
+                    (true, true) => {
+                        let ((near, mn), far) = if nl <= nr { ((l, ml), (r, mr, nr)) } else { ((r, mr), (l, ml, nl)) };
+                        if sp == stack.len() {
+                            return false;
+                        }
+                        stack[sp] = far;
+                        sp += 1;
+                        Some((near, mn))
+                    }
+                    (true, false) => Some((l, ml)),
+                    (false, true) => Some((r, mr)),
+                    (false, false) => None,
+                };
+                if let Some((nx, m)) = next {
+                    (node, mask) = (nx, m);
+                    continue;
+                }
+            }
+            // Pop the next subtree that some ray still needs (the hits may have come nearer
+            // since it was pushed).
+            loop {
+                if sp == 0 {
+                    return true;
+                }
+                sp -= 1;
+                let (cand, m, near) = stack[sp];
+                let mut keep = 0u64;
+                let mut bits = m;
+                while bits != 0 {
+                    let i = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    if near <= lim[i] {
+                        keep |= 1 << i;
+                    }
+                }
+                if keep != 0 {
+                    (node, mask) = (cand, keep);
+                    break;
+                }
+            }
+        }
     }
 
     /// True when any fibre (other than the excluded part of one strand) is entered for t in
@@ -614,6 +926,14 @@ impl Bvh {
     }
 }
 
+/// The closest-hit order of [`Bvh::intersect`] and [`Bvh::intersect_bundle`]: entry `t` of a
+/// capsule with tie key `key` beats the best so far (`best_t`, and `best_key` None while there is
+/// none: then `best_t` is the open upper limit) when it is smaller, or equal with a smaller key.
+#[inline]
+fn closer(t: f64, key: u64, best_t: f64, best_key: Option<u64>) -> bool {
+    t < best_t || (t == best_t && best_key.is_some_and(|b| key < b))
+}
+
 /// Sorts (strand, t_in, t_out) intervals and counts the connected components per strand.
 fn count_merged(ivs: &mut [(u32, f64, f64)]) -> usize {
     ivs.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
@@ -822,6 +1142,123 @@ mod tests {
             }
         }
         assert!(hits > 500, "too few hits to mean anything: {hits}");
+    }
+
+    /// Bit-for-bit equality of two closest hits (None for a miss).
+    fn same_hit(a: &Option<Hit>, b: &Option<Hit>) -> bool {
+        let bits = |v: DVec3| v.to_array().map(f64::to_bits);
+        match (a, b) {
+            (None, None) => true,
+            (Some(a), Some(b)) => {
+                (a.distance.to_bits(), a.strand, a.segment, a.s.to_bits(), a.t.to_bits()) == (b.distance.to_bits(), b.strand, b.segment, b.s.to_bits(), b.t.to_bits())
+                    && (bits(a.tangent), bits(a.point), bits(a.axis_point)) == (bits(b.tangent), bits(b.point), bits(b.axis_point))
+            }
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn ties_go_to_the_smaller_strand_and_segment() {
+        // A straight strand of eight unit segments along x, radius 0.25; a ray down -z through
+        // joint j enters capsules j - 1 and j at exactly t = 4.75 (the joint's sphere and both
+        // cylinders' ends are exact in binary). Copies of the strand, some reversed, stacked
+        // exactly on it: every capsule at the joint is entered at 4.75, in as many leaves as
+        // the hierarchy makes of 32 capsules, and the smallest (strand, segment) must win
+        // whatever the traversal order.
+        let pts: Vec<DVec3> = (0..9).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect();
+        let rev: Vec<DVec3> = pts.iter().rev().copied().collect();
+        let t: Vec<f64> = (0..9).map(|i| i as f64 / 8.0).collect();
+        let orders: [&[bool]; 4] = [&[false], &[true], &[true, false, true, false], &[true, true, false, true]];
+        let mut checked = 0;
+        for order in orders {
+            let mut g = FiberGeometry::new();
+            for &reversed in order {
+                g.push_strand(if reversed { &rev } else { &pts }, &t, 0.25);
+            }
+            let bvh = Bvh::build(g);
+            for j in 1..8 {
+                let ray = (DVec3::new(j as f64, 0.0, 5.0), -DVec3::Z);
+                // Strand 0 wins; its segment at the joint nearer its root: j - 1 forward, 7 - j
+                // reversed (its segment k spans x in [7 - k, 8 - k]).
+                let want = if order[0] { 7 - j } else { j - 1 };
+                let h = bvh.intersect(ray.0, ray.1, 0.0, f64::INFINITY, None).unwrap();
+                assert_eq!((h.distance, h.strand, h.segment), (4.75, 0, want), "order {order:?} joint {j}");
+                let mut got = None;
+                bvh.intersect_bundle(&[(DVec3::new(j as f64 + 0.5, 0.1, 5.0), -DVec3::Z), ray], |i, hit| {
+                    if i == 1 {
+                        got = hit;
+                    }
+                });
+                assert!(same_hit(&got, &Some(h)), "{got:?} vs {h:?}");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 28);
+    }
+
+    #[test]
+    fn bundles_equal_per_ray_hits_bit_for_bit() {
+        use crate::camera::{Camera, Projection};
+        use crate::generate::{swatch, SwatchSpec};
+        // A dense swatch (600 strands over 3 mm, ~20 layers of coverage) seen by an
+        // orthographic and a perspective camera whose views extend past the hair (misses).
+        let model = swatch(&SwatchSpec { strands: 600, points_per_strand: 25, root_x: [-1.5, 1.5], span: 4.0, ..SwatchSpec::default() }).unwrap();
+        let mut g = FiberGeometry::new();
+        for s in &model.strands {
+            g.push_strand(&s.points, &s.t_at_points(), s.radius);
+        }
+        let bvh = Bvh::build(g);
+        let look = DVec3::new(0.0, 11.0, -0.6);
+        let cams = [
+            Camera::look_at(look + DVec3::Z * 50.0, look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 40, 40).unwrap(),
+            // Oblique: directions with no zero component.
+            Camera::look_at(look + DVec3::new(10.0, 5.0, 40.0), look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 40, 40).unwrap(),
+            Camera::look_at(look + DVec3::new(2.0, 1.0, 12.0), look, DVec3::Y, Projection::Perspective { fov_y: 0.35 }, 40, 40).unwrap(),
+        ];
+        let mut rng = Rng::new(11, 0);
+        for (ci, cam) in cams.iter().enumerate() {
+            for spp in [1usize, 3, 4, 16, 100] {
+                let (mut hits, mut misses, mut rays_n) = (0, 0, 0);
+                let mut rays = Vec::new();
+                for y in 0..cam.height {
+                    for x in 0..cam.width {
+                        // Every other pixel at larger spp: the test stays fast.
+                        if spp > 4 && (x + y) % 3 != 0 {
+                            continue;
+                        }
+                        rays.clear();
+                        for _ in 0..spp {
+                            rays.push(cam.ray(x as f64 + rng.uniform(), y as f64 + rng.uniform()));
+                        }
+                        let mut n = 0;
+                        bvh.intersect_bundle(&rays, |i, hit| {
+                            assert_eq!(i, n);
+                            n += 1;
+                            let want = bvh.intersect(rays[i].0, rays[i].1, 0.0, f64::INFINITY, None);
+                            assert!(same_hit(&hit, &want), "camera {ci} spp {spp} pixel ({x}, {y}) ray {i}: {hit:?} vs {want:?}");
+                            if want.is_some() {
+                                hits += 1;
+                            } else {
+                                misses += 1;
+                            }
+                        });
+                        assert_eq!(n, spp);
+                        rays_n += spp;
+                    }
+                }
+                assert_eq!(hits + misses, rays_n);
+                assert!(hits > rays_n / 4 && misses > rays_n / 20, "camera {ci} spp {spp}: {hits} hits, {misses} misses: not a test of both");
+            }
+        }
+        // An empty bundle calls nothing; an empty hierarchy misses.
+        bvh.intersect_bundle(&[], |_, _| panic!("no rays"));
+        let empty = Bvh::build(FiberGeometry::new());
+        let mut n = 0;
+        empty.intersect_bundle(&[(DVec3::ZERO, DVec3::Z); 3], |_, h| {
+            assert!(h.is_none());
+            n += 1;
+        });
+        assert_eq!(n, 3);
     }
 
     #[test]

@@ -539,10 +539,19 @@ pub(crate) fn trace_pixel(scene: &RenderScene, settings: &RenderSettings, x: u32
     // it).
     let pixel_rng = Rng::new(settings.seed, y as u64 * scene.camera.width as u64 + x as u64);
     px.samples.clear();
-    for s in 0..settings.spp {
-        let (dx, dy) = pixel_sample(s, &pixel_rng);
-        let (o, d) = scene.camera.ray(x as f64 + dx, y as f64 + dy);
-        px.samples.push(scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|hit| (hit, -d)));
+    // The rays in bundles traced together (one traversal per bundle for an orthographic
+    // camera's parallel rays): the same hits as one `intersect` per ray.
+    const BUNDLE: usize = crate::bvh::BUNDLE;
+    let mut rays = [(DVec3::ZERO, DVec3::ZERO); BUNDLE];
+    let mut s0 = 0;
+    while s0 < settings.spp {
+        let n = ((settings.spp - s0) as usize).min(BUNDLE);
+        for (k, ray) in rays[..n].iter_mut().enumerate() {
+            let (dx, dy) = pixel_sample(s0 + k as u32, &pixel_rng);
+            *ray = scene.camera.ray(x as f64 + dx, y as f64 + dy);
+        }
+        scene.bvh.intersect_bundle(&rays[..n], |i, hit| px.samples.push(hit.map(|hit| (hit, -rays[i].1))));
+        s0 += n as u32;
     }
 }
 
