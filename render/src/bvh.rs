@@ -507,27 +507,39 @@ impl Bvh {
     /// not.
     pub fn intersect_bundle(&self, rays: &[(DVec3, DVec3)], mut out: impl FnMut(usize, Option<Hit>)) {
         for (ci, chunk) in rays.chunks(BUNDLE).enumerate() {
-            let mut best = [(f64::INFINITY, u32::MAX); BUNDLE];
-            let d = chunk[0].1;
-            let parallel = d.is_finite() && d.length_squared() > 0.0 && chunk.iter().all(|r| r.1 == d && r.0.is_finite());
-            let traced = self.nodes.is_empty() || (parallel && self.bundle_parallel(chunk, &mut best));
-            for (i, &(o, d)) in chunk.iter().enumerate() {
-                let hit = if traced {
-                    (best[i].1 != u32::MAX).then(|| self.hit_record(best[i].1 as usize, o, d, best[i].0))
-                } else {
-                    self.intersect(o, d, 0.0, f64::INFINITY, None)
-                };
-                out(ci * BUNDLE + i, hit);
+            // The per-ray arrays sized for the chunk: a pixel's few rays do not pay for
+            // initialising 64 lanes of each (a third of a 4-ray bundle's cost before).
+            match chunk.len() {
+                0..=4 => self.bundle_chunk::<4>(chunk, ci * BUNDLE, &mut out),
+                5..=16 => self.bundle_chunk::<16>(chunk, ci * BUNDLE, &mut out),
+                _ => self.bundle_chunk::<BUNDLE>(chunk, ci * BUNDLE, &mut out),
             }
+        }
+    }
+
+    /// One chunk of [`Bvh::intersect_bundle`] (at most N <= [`BUNDLE`] rays), `out` called with
+    /// the rays' indices offset by `first`.
+    fn bundle_chunk<const N: usize>(&self, chunk: &[(DVec3, DVec3)], first: usize, out: &mut impl FnMut(usize, Option<Hit>)) {
+        let mut best = [(f64::INFINITY, u32::MAX); N];
+        let d = chunk[0].1;
+        let parallel = d.is_finite() && d.length_squared() > 0.0 && chunk.iter().all(|r| r.1 == d && r.0.is_finite());
+        let traced = self.nodes.is_empty() || (parallel && self.bundle_parallel::<N>(chunk, &mut best));
+        for (i, &(o, d)) in chunk.iter().enumerate() {
+            let hit = if traced {
+                (best[i].1 != u32::MAX).then(|| self.hit_record(best[i].1 as usize, o, d, best[i].0))
+            } else {
+                self.intersect(o, d, 0.0, f64::INFINITY, None)
+            };
+            out(first + i, hit);
         }
     }
 
     /// One traversal for up to [`BUNDLE`] rays of one direction (see [`Bvh::intersect_bundle`]):
     /// `best[i]` gets ray i's closest (t_in, primitive), primitive u32::MAX for a miss. False
     /// when the traversal stack overflowed (the caller then traces the rays one by one).
-    fn bundle_parallel(&self, rays: &[(DVec3, DVec3)], best: &mut [(f64, u32); BUNDLE]) -> bool {
+    fn bundle_parallel<const N: usize>(&self, rays: &[(DVec3, DVec3)], best: &mut [(f64, u32); N]) -> bool {
         let n = rays.len();
-        debug_assert!((1..=BUNDLE).contains(&n));
+        debug_assert!((1..=N).contains(&n) && N <= BUNDLE);
         let d = rays[0].1;
         let dd = d.length_squared();
         let d_len = dd.sqrt();
@@ -544,11 +556,11 @@ impl Bvh {
         let (e1, e2) = (proj.e1, proj.e2);
         // Projections u, v across the direction, depth s along it; lim[i] = s[i] + best_t[i] dd
         // (+ the margin) is the depth (in units of p . d) beyond which ray i needs nothing.
-        let mut u = [(0.0, 0.0); BUNDLE];
-        let mut v = [(0.0, 0.0); BUNDLE];
-        let mut s = [0.0; BUNDLE];
-        let mut lim = [f64::INFINITY; BUNDLE];
-        let mut key = [u64::MAX; BUNDLE];
+        let mut u = [(0.0, 0.0); N];
+        let mut v = [(0.0, 0.0); N];
+        let mut s = [0.0; N];
+        let mut lim = [f64::INFINITY; N];
+        let mut key = [u64::MAX; N];
         let mut scale = 0.0f64;
         for &(o, _) in rays {
             scale = scale.max(o.abs().max_element());
@@ -566,7 +578,7 @@ impl Bvh {
         let m_uv = proj.margin + m_o;
         let m_depth = proj.margin * d_len;
         // Which of the rays in `mask` may meet node `ni`'s box, and its nearest depth.
-        let test = |ni: u32, mask: u64, lim: &[f64; BUNDLE]| -> (u64, f64) {
+        let test = |ni: u32, mask: u64, lim: &[f64; N]| -> (u64, f64) {
             let b = if proj.nodes.is_empty() { proj.project(&self.nodes[ni as usize].bounds) } else { proj.nodes[ni as usize] };
             let mut hit = 0u64;
             let mut bits = mask;

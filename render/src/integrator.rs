@@ -509,6 +509,8 @@ struct PixelResult {
 #[derive(Default)]
 pub(crate) struct PixelSamples {
     pub samples: Vec<Option<(Hit, DVec3)>>,
+    /// The camera rays (origin, direction) of `samples`, in sample order.
+    rays: Vec<(DVec3, DVec3)>,
     pub groups: Vec<HitGroup>,
     /// Per sample, the index of its group in `groups` (u32::MAX for a miss).
     member: Vec<u32>,
@@ -539,20 +541,16 @@ pub(crate) fn trace_pixel(scene: &RenderScene, settings: &RenderSettings, x: u32
     // it).
     let pixel_rng = Rng::new(settings.seed, y as u64 * scene.camera.width as u64 + x as u64);
     px.samples.clear();
-    // The rays in bundles traced together (one traversal per bundle for an orthographic
-    // camera's parallel rays): the same hits as one `intersect` per ray.
-    const BUNDLE: usize = crate::bvh::BUNDLE;
-    let mut rays = [(DVec3::ZERO, DVec3::ZERO); BUNDLE];
-    let mut s0 = 0;
-    while s0 < settings.spp {
-        let n = ((settings.spp - s0) as usize).min(BUNDLE);
-        for (k, ray) in rays[..n].iter_mut().enumerate() {
-            let (dx, dy) = pixel_sample(s0 + k as u32, &pixel_rng);
-            *ray = scene.camera.ray(x as f64 + dx, y as f64 + dy);
-        }
-        scene.bvh.intersect_bundle(&rays[..n], |i, hit| px.samples.push(hit.map(|hit| (hit, -rays[i].1))));
-        s0 += n as u32;
-    }
+    // The rays traced together (one traversal per bundle for an orthographic camera's
+    // parallel rays): the same hits as one `intersect` per ray. In the pixel scratch, so a
+    // pixel does not initialise a buffer for the largest bundle.
+    px.rays.clear();
+    px.rays.extend((0..settings.spp).map(|s| {
+        let (dx, dy) = pixel_sample(s, &pixel_rng);
+        scene.camera.ray(x as f64 + dx, y as f64 + dy)
+    }));
+    let (rays, samples) = (&px.rays, &mut px.samples);
+    scene.bvh.intersect_bundle(rays, |i, hit| samples.push(hit.map(|hit| (hit, -rays[i].1))));
 }
 
 /// Groups the hits of `px.samples` into `px.groups` for shading (the integrator's and the
