@@ -70,7 +70,9 @@ fn main() {
         r.pheomelanin = melanin_render::strand_melanin::Curve::Constant(0.12);
     }
     let ov = Overrides { width: Some(size), height: Some(size), ..Overrides::default() };
+    let (c0, t0) = (cpu_seconds_fine(), Instant::now());
     let (mut scene, mut base, _) = sf.build(&ov).expect("build");
+    println!("scene build (BVH included): {:.3} s CPU, {:.3} s wall", cpu_seconds_fine() - c0, t0.elapsed().as_secs_f64());
     if let Some(v) = voxels {
         base.grid_voxels = v;
     }
@@ -150,7 +152,45 @@ fn main() {
         image_check(&scene, &st, arg("--image-dump"), arg("--image-compare"));
     }
     if args.iter().any(|a| a == "--components") {
-        components(&scene);
+        if !args.iter().any(|a| a == "--no-components") {
+            components(&scene);
+        }
+        // `--split none,2,3,4,area`: the hierarchy rebuilt with each reference splitting
+        // (Split::None, Fixed(k), the default MinArea; area<max>:<gain> for others), one after
+        // the other in this process: its build time, whole renders (dual at --spp, path at
+        // --path-spp) with a hash of the images' bits (equal hashes: bit-identical images),
+        // then the components (unless --no-components).
+        if let Some(list) = arg("--split") {
+            for rule in list.split(',') {
+                let split = match rule {
+                    "none" => melanin_render::bvh::Split::None,
+                    "area" => melanin_render::bvh::Split::default(),
+                    k if k.starts_with("area") => {
+                        let (m, g) = k[4..].split_once(':').expect("area<max>:<gain>");
+                        melanin_render::bvh::Split::MinArea { max: m.parse().expect("max"), gain: g.parse().expect("gain") }
+                    }
+                    k => melanin_render::bvh::Split::Fixed(k.parse().expect("--split: none, area or a piece count")),
+                };
+                let geom = scene.bvh.geometry().clone();
+                let (c0, t0) = (cpu_seconds_fine(), Instant::now());
+                scene.bvh = melanin_render::bvh::Bvh::build_with(geom, split);
+                println!("== split {split:?}: build {:.3} s CPU, {:.3} s wall", cpu_seconds_fine() - c0, t0.elapsed().as_secs_f64());
+                for (mode, s) in [(Mode::Dual, spp), (Mode::Path, path_spp)] {
+                    if s == 0 {
+                        continue;
+                    }
+                    let rs = RenderSettings { mode, spp: s, ..base.clone() };
+                    let (c0, t0) = (cpu_seconds_fine(), Instant::now());
+                    let out = render(&scene, &rs, &|_, _| {}).expect("render");
+                    let (cpu, wall) = (cpu_seconds_fine() - c0, t0.elapsed().as_secs_f64());
+                    let hash = out.image.pixels.iter().flatten().fold(0xcbf29ce484222325u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x100000001b3));
+                    println!("  {} {s} spp render: {cpu:.3} s CPU, {wall:.3} s wall, {:.3} us CPU a hair sample; image hash {hash:016x}", mode.name(), cpu * 1e6 / out.stats.hair_samples as f64);
+                }
+                if !args.iter().any(|a| a == "--no-components") {
+                    components(&scene);
+                }
+            }
+        }
         return;
     }
     for s in [1, spp] {
@@ -276,6 +316,28 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  self-exclusion: {us:.2} us per hit");
+    // The traversal's work per query (box tests, references tested, distinct capsules), and
+    // the hierarchy's size.
+    let (refs, caps) = scene.bvh.reference_count();
+    println!("  hierarchy: {caps} capsules, {refs} references ({:.2} a capsule), {} nodes, {:.1} MB of nodes and references", refs as f64 / caps as f64, scene.bvh.node_count(), scene.bvh.memory_bytes() as f64 * 1e-6);
+    let mut w = [0u64; 3];
+    let mut dist_sum = 0.0;
+    for &(o, d) in &rays {
+        let (q, t) = scene.bvh.query_work(o, d, None, false);
+        (0..3).for_each(|k| w[k] += q[k]);
+        dist_sum += if t.is_finite() { t } else { 0.0 };
+    }
+    let n = rays.len() as f64;
+    println!("  camera ray work: {:.1} box tests, {:.1} capsule tests ({:.1} distinct) a ray (distance checksum {dist_sum:.9})", w[0] as f64 / n, w[1] as f64 / n, w[2] as f64 / n);
+    let mut w = [0u64; 3];
+    let mut count_sum = 0.0;
+    for ((h, _), e) in hits.iter().zip(&ex) {
+        let (q, c) = scene.bvh.query_work(h.point, light, Some(*e), true);
+        (0..3).for_each(|k| w[k] += q[k]);
+        count_sum += c;
+    }
+    let n = hits.len() as f64;
+    println!("  light count work: {:.1} box tests, {:.1} capsule tests ({:.1} distinct) a hit (count checksum {count_sum})", w[0] as f64 / n, w[1] as f64 / n, w[2] as f64 / n);
     let counts: Vec<usize> = hits.iter().zip(&ex).map(|((h, _), e)| scene.bvh.count_crossings(h.point, light, 0.0, f64::INFINITY, Some(*e))).collect();
     let us = best(&|| {
         let t0 = Instant_now();
@@ -285,6 +347,29 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  light count: {us:.2} us per hit");
+    // The same counts a pixel's hits at a time (4 a pixel: one count_crossings_bundle each),
+    // checked count for count against the per-ray ones, also capped at 1 (any-hit) and 3.
+    let mut bundle_rays: Vec<_> = hits.iter().zip(&ex).map(|((h, _), e)| melanin_render::bvh::CountRay { origin: h.point, exclude: Some(*e), cap: usize::MAX }).collect();
+    let mut got = vec![0usize; bundle_rays.len()];
+    let mut differ = 0usize;
+    for cap in [usize::MAX, 1, 3] {
+        bundle_rays.iter_mut().for_each(|r| r.cap = cap);
+        for (r, o) in bundle_rays.chunks(4).zip(got.chunks_mut(4)) {
+            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, r, o);
+        }
+        differ += got.iter().zip(&counts).filter(|(g, c)| **g != (**c).min(cap)).count();
+    }
+    bundle_rays.iter_mut().for_each(|r| r.cap = usize::MAX);
+    let us = best(&|| {
+        let mut out = [0usize; 4];
+        let t0 = Instant_now();
+        for r in bundle_rays.chunks(4) {
+            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, r, &mut out[..r.len()]);
+            std::hint::black_box(&out);
+        }
+        per(t0, hits.len())
+    });
+    println!("  light count, 4 hits a bundle: {us:.2} us per hit; {differ} of {} counts (exact, capped at 1, at 3) differ from the per-ray ones", 3 * hits.len());
     let occ = hits.iter().zip(&ex).filter(|((h, _), e)| scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(**e))).count();
     let us = best(&|| {
         let t0 = Instant_now();

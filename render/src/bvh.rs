@@ -99,6 +99,19 @@ impl Capsule {
         Aabb { lo: self.p0.min(p1) - r, hi: self.p0.max(p1) + r }
     }
 
+    /// Bounds of piece j of k: the sub-segment from j/k to (j + 1)/k of the axis grown by r,
+    /// widened by a rounding allowance (1e-12 of the largest coordinate: the sub-segment's end
+    /// points are rounded, and a box face must not cut the capsule where a ray grazes it) and
+    /// clipped to the whole capsule's box, so a piece's box is never larger than the unsplit
+    /// one and the pieces' union covers the capsule.
+    fn piece_bounds(&self, j: usize, k: usize) -> Aabb {
+        let whole = self.bounds();
+        let at = |i: usize| if i == 0 { self.p0 } else if i == k { self.p0 + self.d } else { self.p0 + self.d * (i as f64 / k as f64) };
+        let (a, b) = (at(j), at(j + 1));
+        let m = DVec3::splat(self.r + 1e-12 * whole.lo.abs().max(whole.hi.abs()).max_element());
+        Aabb { lo: (a.min(b) - m).max(whole.lo), hi: (a.max(b) + m).min(whole.hi) }
+    }
+
     /// The interval [t_in, t_out] of ray parameters inside the capsule, or None.
     /// The capsule is the union of a finite cylinder and two end spheres; the union is convex,
     /// so the ray's intersection is one interval spanning the pieces' intervals.
@@ -318,26 +331,44 @@ pub struct Exclude {
     pub t_exit: f64,
 }
 
+/// One ray of [`Bvh::count_crossings_bundle`]: its origin, the part of a strand it ignores,
+/// and the count it needs at most (usize::MAX: the exact count).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CountRay {
+    pub origin: DVec3,
+    pub exclude: Option<Exclude>,
+    pub cap: usize,
+}
+
 thread_local! {
     // The interval buffer of the counting queries, reused between calls: one shadow ray
     // through a thick swatch meets dozens of capsules, and an allocation per ray would cost
     // more than the counting.
     static SCRATCH: std::cell::RefCell<Vec<(u32, f64, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
+    // The same for [`Bvh::count_crossings_bundle`]: (ray << 32 | strand, t_in, t_out).
+    static BUNDLE_SCRATCH: std::cell::RefCell<Vec<(u64, f64, f64)>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Bounding volume hierarchy over the capsules of a [`FiberGeometry`].
 pub struct Bvh {
     geometry: FiberGeometry,
+    /// The leaves' primitive references: a capsule split into k pieces appears k times.
     prims: Vec<Capsule>,
     nodes: Vec<Node>,
-    /// [`Bvh::intersect_bundle`]'s node boxes projected along the first direction it traced.
-    projected: std::sync::OnceLock<Projected>,
+    /// Capsules (segments) before splitting.
+    capsules: usize,
+    /// The node boxes projected along the first [`PROJECTIONS`] directions the bundles traced
+    /// (an orthographic camera's, the lights'), in the order first traced.
+    projected: [std::sync::OnceLock<Projected>; PROJECTIONS],
+    /// [`Bvh::count_crossings_bundle`]'s node boxes for lines of the first [`PROJECTIONS`]
+    /// directions it traced (the lights').
+    line_boxes: [std::sync::OnceLock<LineBoxes>; PROJECTIONS],
 }
 
 /// Node boxes projected along a direction `dir` for bundles of parallel rays: per node
-/// [u_lo, u_hi, v_lo, v_hi, near] with u, v the coordinates across `dir` (on the unit vectors
-/// `e1`, `e2`) and near the smallest p . dir over the box, each widened by `margin` (near by
-/// margin |dir|): the rounding allowance of the boxes' side, 1e-6 of the largest coordinate
+/// [u_lo, u_hi, v_lo, v_hi, near, far] with u, v the coordinates across `dir` (on the unit
+/// vectors `e1`, `e2`) and near, far the least and greatest p . dir over the box, each widened
+/// by `margin` (near and far by margin |dir|): the rounding allowance of the boxes' side, 1e-6 of the largest coordinate
 /// of the hierarchy, far above the projections' and the capsule quadratics' rounding (about
 /// 1e-16, and sqrt(1e-16 scale radius) for a grazing ray) and far below a fibre's width.
 /// `nodes` empty: project on the fly ([`Projected::project`]).
@@ -346,8 +377,48 @@ struct Projected {
     e1: DVec3,
     e2: DVec3,
     margin: f64,
-    nodes: Vec<[f64; 5]>,
+    nodes: Vec<[f64; 6]>,
 }
+
+/// Node boxes prepared for rays of a direction `dir` ([`Bvh::count_crossings_bundle`]). A ray
+/// o + t dir, t in [tmin, tmax], meets a box of centre c and half extents h iff no separating
+/// axis parts them; the candidates are the box's three face normals (the ray's coordinate
+/// range on axis k must meet [lo_k, hi_k]) and their cross products with `dir`
+/// (|((o - c) x dir)_k| <= h_i |dir_j| + h_j |dir_i|, i, j the other two axes). So per node
+/// [lo_0, hi_0, lo_1, hi_1, lo_2, hi_2] of (c x dir)_k -+ that bound, then the box's
+/// [lo_x, hi_x, lo_y, hi_y, lo_z, hi_z], all widened by `margin` (the cross terms by
+/// `margin` |dir|; `margin` as [`Projected`]'s). A bundle of rays is tested at once with the
+/// ranges of its rays' o x dir and coordinate spans: conservative for every ray in it.
+struct LineBoxes {
+    dir: DVec3,
+    margin: f64,
+    nodes: Vec<[f64; 12]>,
+}
+
+impl LineBoxes {
+    fn new(nodes: &[Node], dir: DVec3) -> LineBoxes {
+        let scale = nodes.first().map_or(0.0, |n| n.bounds.lo.abs().max(n.bounds.hi.abs()).max_element());
+        let mut p = LineBoxes { dir, margin: 1e-6 * scale + 1e-300, nodes: Vec::new() };
+        p.nodes = nodes.iter().map(|n| p.prepare(&n.bounds)).collect();
+        p
+    }
+
+    #[inline]
+    fn prepare(&self, b: &Aabb) -> [f64; 12] {
+        let c = (b.lo + b.hi) * 0.5;
+        let h = (b.hi - b.lo) * 0.5;
+        let d = self.dir;
+        let a = d.abs();
+        let w = c.cross(d);
+        let m = self.margin * d.length();
+        let r = DVec3::new(h.y * a.z + h.z * a.y, h.z * a.x + h.x * a.z, h.x * a.y + h.y * a.x) + DVec3::splat(m);
+        let (lo, hi) = (b.lo - DVec3::splat(self.margin), b.hi + DVec3::splat(self.margin));
+        [w.x - r.x, w.x + r.x, w.y - r.y, w.y + r.y, w.z - r.z, w.z + r.z, lo.x, hi.x, lo.y, hi.y, lo.z, hi.z]
+    }
+}
+
+/// Directions whose projected node boxes [`Bvh`] keeps (each 48 bytes a node).
+const PROJECTIONS: usize = 4;
 
 impl Projected {
     fn new(nodes: &[Node], dir: DVec3) -> Projected {
@@ -368,19 +439,60 @@ impl Projected {
     }
 
     #[inline]
-    fn project(&self, b: &Aabb) -> [f64; 5] {
+    fn project(&self, b: &Aabb) -> [f64; 6] {
         let c = (b.lo + b.hi) * 0.5;
         let h = (b.hi - b.lo) * 0.5;
         let m = self.margin;
         let (cu, hu) = (c.dot(self.e1), h.dot(self.e1.abs()) + m);
         let (cv, hv) = (c.dot(self.e2), h.dot(self.e2.abs()) + m);
         let near = c.dot(self.dir) - h.dot(self.dir.abs()) - m * self.dir.length();
-        [cu - hu, cu + hu, cv - hv, cv + hv, near]
+        let far = c.dot(self.dir) + h.dot(self.dir.abs()) + m * self.dir.length();
+        [cu - hu, cu + hu, cv - hv, cv + hv, near, far]
     }
 }
 
 /// Rays per traversal of [`Bvh::intersect_bundle`] (the width of its ray masks).
 pub const BUNDLE: usize = 64;
+
+/// How [`Bvh::build_with`] splits capsules into pieces (references), by their box's half
+/// surface area (the chance a random ray meets a box is proportional to its area).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Split {
+    /// One reference per capsule.
+    None,
+    /// k pieces per capsule (k >= 1).
+    Fixed(usize),
+    /// The k in 1..=max whose pieces' summed box area is least, a piece more only while it
+    /// saves at least the fraction `gain` of the area so far: an axis-aligned capsule keeps one
+    /// box (its pieces only add the overlaps at their ends), a diagonal one is cut.
+    MinArea { max: usize, gain: f64 },
+}
+
+impl Default for Split {
+    fn default() -> Split {
+        Split::MinArea { max: 4, gain: 0.1 }
+    }
+}
+
+impl Split {
+    fn pieces(self, c: &Capsule) -> usize {
+        match self {
+            Split::None => 1,
+            Split::Fixed(k) => k.max(1),
+            Split::MinArea { max, gain } => {
+                let area = |k: usize| (0..k).map(|j| c.piece_bounds(j, k).half_area()).sum::<f64>();
+                let mut best = (1, c.bounds().half_area());
+                for k in 2..=max.max(1) {
+                    let a = area(k);
+                    if a < best.1 * (1.0 - gain) {
+                        best = (k, a);
+                    }
+                }
+                best.0
+            }
+        }
+    }
+}
 
 const BINS: usize = 16;
 const MAX_LEAF: usize = 4;
@@ -394,13 +506,29 @@ enum BuildNode {
 
 impl Bvh {
     /// Builds the hierarchy (binned SAH, Wald 2007; the two halves of large nodes are built in
-    /// parallel with rayon).
+    /// parallel with rayon) with the default reference splitting ([`Split::default`]).
     pub fn build(geometry: FiberGeometry) -> Bvh {
-        let mut prims = Vec::with_capacity(geometry.segment_count());
+        Bvh::build_with(geometry, Split::default())
+    }
+
+    /// [`Bvh::build`] with the given reference splitting of long capsules.
+    ///
+    /// A capsule is the Minkowski sum of its axis segment and a ball of radius r, so the
+    /// boxes of k sub-segments, each grown by r, cover it exactly: the hierarchy is built over
+    /// those pieces (references), each pointing at the same whole capsule (strand, segment), and
+    /// every query tests the whole capsule. A long thin capsule at an angle to the axes fills
+    /// a small part of its one box; its pieces' boxes hug it (Ernst and Greiner 2007, early
+    /// split clipping; Dammertz and Keller 2008, edge volume heuristic), so rays meet fewer
+    /// boxes that hold nothing for them. Every query returns what it returns without
+    /// splitting: closest hits by their (t, strand, segment) order (a capsule met twice ties
+    /// with itself), crossings merged per strand (a repeated interval merges), distinct
+    /// strands for the capped counts, any-hit as any hit.
+    pub fn build_with(geometry: FiberGeometry, split: Split) -> Bvh {
+        let mut caps = Vec::with_capacity(geometry.segment_count());
         for s in 0..geometry.strand_count() {
             let pts = geometry.strand_points(s);
             for (k, w) in pts.windows(2).enumerate() {
-                prims.push(Capsule {
+                caps.push(Capsule {
                     p0: w[0],
                     d: w[1] - w[0],
                     r: geometry.radius[s],
@@ -409,7 +537,17 @@ impl Bvh {
                 });
             }
         }
-        let boxes: Vec<Aabb> = prims.iter().map(|p| p.bounds()).collect();
+        let mut prims = Vec::with_capacity(caps.len());
+        let mut boxes = Vec::with_capacity(caps.len());
+        for c in &caps {
+            let k = split.pieces(c);
+            if k == 1 {
+                boxes.push(c.bounds());
+            } else {
+                boxes.extend((0..k).map(|j| c.piece_bounds(j, k)));
+            }
+            prims.extend(std::iter::repeat_n(*c, k));
+        }
         let mut order: Vec<(u32, DVec3)> = boxes
             .iter()
             .enumerate()
@@ -423,7 +561,18 @@ impl Bvh {
             flatten(root, 0, &mut nodes);
         }
         let prims: Vec<Capsule> = order.iter().map(|&(i, _)| prims[i as usize]).collect();
-        Bvh { geometry, prims, nodes, projected: std::sync::OnceLock::new() }
+        Bvh { geometry, prims, nodes, capsules: caps.len(), projected: Default::default(), line_boxes: Default::default() }
+    }
+
+    /// Primitive references in the leaves (one per capsule piece) and capsules.
+    pub fn reference_count(&self) -> (usize, usize) {
+        (self.prims.len(), self.capsules)
+    }
+
+    /// Bytes held by the hierarchy's nodes and primitive references (not the geometry, not
+    /// the projected boxes of [`Bvh::intersect_bundle`]).
+    pub fn memory_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<Node>() + self.prims.len() * std::mem::size_of::<Capsule>()
     }
 
     pub fn geometry(&self) -> &FiberGeometry {
@@ -534,6 +683,13 @@ impl Bvh {
         }
     }
 
+    /// The node boxes projected along `d` from the cache (projected now when `d` is new and a
+    /// slot is free); None when every slot holds another direction (the caller projects per
+    /// visit).
+    fn projection(&self, d: DVec3) -> Option<&Projected> {
+        self.projected.iter().map(|slot| slot.get_or_init(|| Projected::new(&self.nodes, d))).find(|p| p.dir == d)
+    }
+
     /// One traversal for up to [`BUNDLE`] rays of one direction (see [`Bvh::intersect_bundle`]):
     /// `best[i]` gets ray i's closest (t_in, primitive), primitive u32::MAX for a miss. False
     /// when the traversal stack overflowed (the caller then traces the rays one by one).
@@ -543,15 +699,13 @@ impl Bvh {
         let d = rays[0].1;
         let dd = d.length_squared();
         let d_len = dd.sqrt();
-        // The node boxes projected along d: cached for the first direction traced (an
-        // orthographic camera's one direction), projected per visit for any other.
-        let cache = self.projected.get_or_init(|| Projected::new(&self.nodes, d));
         let fresh;
-        let proj = if cache.dir == d {
-            cache
-        } else {
-            fresh = Projected { nodes: Vec::new(), ..Projected::new(&self.nodes[..1], d) };
-            &fresh
+        let proj = match self.projection(d) {
+            Some(p) => p,
+            None => {
+                fresh = Projected { nodes: Vec::new(), ..Projected::new(&self.nodes[..1], d) };
+                &fresh
+            }
         };
         let (e1, e2) = (proj.e1, proj.e2);
         // Projections u, v across the direction, depth s along it; lim[i] = s[i] + best_t[i] dd
@@ -694,6 +848,46 @@ impl Bvh {
         }
     }
 
+    /// The work of one [`Bvh::intersect`] (`count` false) or [`Bvh::count_crossings`]
+    /// (`count` true) query, for profiles: (box tests, primitive references tested, distinct
+    /// capsules among them), and the query's result (the hit's distance or the count).
+    pub fn query_work(&self, o: DVec3, dir: DVec3, exclude: Option<Exclude>, count: bool) -> ([u64; 3], f64) {
+        let mut work = [0u64; 2];
+        let mut seen: Vec<u64> = Vec::new();
+        let mut note = |c: &Capsule| {
+            if !seen.contains(&c.key()) {
+                seen.push(c.key());
+            }
+        };
+        let (tmin, mut t_lim) = (0.0, f64::INFINITY);
+        let result = if count {
+            let mut ivs = Vec::new();
+            self.traverse_counted::<true, _>(o, dir, tmin, &mut t_lim, |pi, _| {
+                note(&self.prims[pi]);
+                ivs.push(self.entered(pi, o, dir, tmin, f64::INFINITY, exclude)?);
+                None
+            }, &mut work);
+            count_merged(&mut ivs) as f64
+        } else {
+            let mut best: Option<u32> = None;
+            self.traverse_counted::<true, _>(o, dir, tmin, &mut t_lim, |pi, t_lim| {
+                let c = &self.prims[pi];
+                note(c);
+                let (t_in, _) = c.interval(o, dir)?;
+                if t_in <= tmin || !(t_in < t_lim || (t_in == t_lim && best.is_some_and(|b| c.key() < self.prims[b as usize].key()))) {
+                    return None;
+                }
+                if exclude.is_some_and(|e| c.strand as usize == e.strand && t_in <= e.t_exit) {
+                    return None;
+                }
+                best = Some(pi as u32);
+                Some(t_in)
+            }, &mut work);
+            if best.is_some() { t_lim } else { f64::INFINITY }
+        };
+        ([work[0], work[1], seen.len() as u64], result)
+    }
+
     /// True when any fibre (other than the excluded part of one strand) is entered for t in
     /// (tmin, tmax).
     pub fn occluded(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>) -> bool {
@@ -758,6 +952,200 @@ impl Bvh {
                 count_merged(&mut ivs).min(cap)
             }
         })
+    }
+
+    /// The capped fibre counts of a bundle of parallel rays: `out[i]` gets
+    /// `count_crossings_capped(rays[i].origin, dir, tmin, tmax, rays[i].exclude, rays[i].cap)`
+    /// (`cap` usize::MAX: [`Bvh::count_crossings`]). `out` must be as long as `rays`.
+    ///
+    /// One traversal per [`BUNDLE`] rays, as [`Bvh::intersect_bundle`]'s: a node is visited
+    /// for the rays whose origin lies in its box's projection along `dir` (widened by the
+    /// rounding margin) and whose span [tmin, tmax] reaches the box's depth range; a capsule's
+    /// direction-only parts (the axis early out's cross product, the quadratics' terms) are
+    /// computed once for the bundle, then each ray takes the same capsule test as
+    /// [`Bvh::count_crossings_capped`]: the same intervals, whose merged count does not depend
+    /// on the order they are found in. A ray leaves the bundle once it has met `cap` distinct
+    /// strands (its count is then `cap`). The counts differ from the per-ray ones only where
+    /// the per-ray slab test and a capsule's quadratic disagree by rounding (a ray grazing a
+    /// capsule where it touches its box, about 1e-16 relative), which the margins include.
+    pub fn count_crossings_bundle(&self, dir: DVec3, tmin: f64, tmax: f64, rays: &[CountRay], out: &mut [usize]) {
+        assert_eq!(rays.len(), out.len(), "count_crossings_bundle: one output per ray");
+        let usable = dir.is_finite() && dir.length_squared() > 0.0 && tmin.is_finite();
+        for (chunk, out) in rays.chunks(BUNDLE).zip(out.chunks_mut(BUNDLE)) {
+            let done = usable && BUNDLE_SCRATCH.with(|cell| self.count_chunk(dir, tmin, tmax, chunk, out, &mut cell.borrow_mut()));
+            if !done {
+                // A degenerate direction, non-finite origins or a stack overflow (a hierarchy
+                // deeper than 64 levels): one ray at a time.
+                for (r, o) in chunk.iter().zip(out.iter_mut()) {
+                    *o = self.count_crossings_capped(r.origin, dir, tmin, tmax, r.exclude, r.cap);
+                }
+            }
+        }
+    }
+
+    /// One chunk (at most [`BUNDLE`] rays) of [`Bvh::count_crossings_bundle`]; false when it
+    /// cannot be traced as a bundle (`out` is then to be filled otherwise). `ivs` is scratch for
+    /// (ray << 32 | strand, t_in, t_out).
+    fn count_chunk(&self, d: DVec3, tmin: f64, tmax: f64, rays: &[CountRay], out: &mut [usize], ivs: &mut Vec<(u64, f64, f64)>) -> bool {
+        let n = rays.len();
+        debug_assert!(n <= BUNDLE);
+        ivs.clear();
+        out.fill(0);
+        if self.nodes.is_empty() || n == 0 {
+            return true;
+        }
+        let dd = d.length_squared();
+        let d_len = dd.sqrt();
+        let fresh;
+        let proj = match self.line_boxes.iter().map(|slot| slot.get_or_init(|| LineBoxes::new(&self.nodes, d))).find(|p| p.dir == d) {
+            Some(p) => p,
+            None => {
+                fresh = LineBoxes { nodes: Vec::new(), ..LineBoxes::new(&self.nodes[..1], d) };
+                &fresh
+            }
+        };
+        let mut scale = 0.0f64;
+        for r in rays {
+            scale = scale.max(r.origin.abs().max_element());
+        }
+        if !scale.is_finite() {
+            return false;
+        }
+        // Per ray the depth range [lo, hi] (in units of p . d) of its span; for the bundle
+        // the ranges of its rays' o x d and coordinates over their spans (each widened by the
+        // rays' rounding margin; the boxes carry theirs).
+        let m_depth = (proj.margin + 1e-6 * scale) * d_len;
+        let m_o = 1e-6 * scale;
+        let mut span = [(0.0, 0.0); BUNDLE];
+        let mut live = 0u64;
+        let mut hull = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        for (i, r) in rays.iter().enumerate() {
+            let o = r.origin;
+            let s = o.dot(d);
+            span[i] = (s + tmin * dd - m_depth, if tmax == f64::INFINITY { f64::INFINITY } else { s + tmax * dd + m_depth });
+            // Cap 0 is 0 without a traversal.
+            if r.cap > 0 {
+                live |= 1 << i;
+                let w = o.cross(d);
+                for k in 0..3 {
+                    hull[2 * k] = hull[2 * k].min(w[k] - m_o * d_len);
+                    hull[2 * k + 1] = hull[2 * k + 1].max(w[k] + m_o * d_len);
+                    let (a, b) = if d[k] == 0.0 {
+                        (o[k], o[k])
+                    } else {
+                        let (a, b) = (o[k] + tmin * d[k], o[k] + tmax * d[k]);
+                        (a.min(b), a.max(b))
+                    };
+                    hull[6 + 2 * k] = hull[6 + 2 * k].min(a - m_o);
+                    hull[7 + 2 * k] = hull[7 + 2 * k].max(b + m_o);
+                }
+            }
+        }
+        let mut distinct = [0usize; BUNDLE];
+        // Whether node `ni`'s box may meet a ray of the bundle, and a depth to order by.
+        let test = |ni: u32| -> (bool, f64) {
+            let b = if proj.nodes.is_empty() { proj.prepare(&self.nodes[ni as usize].bounds) } else { proj.nodes[ni as usize] };
+            let h = &hull;
+            let meets = b[0] <= h[1] && b[1] >= h[0] && b[2] <= h[3] && b[3] >= h[2] && b[4] <= h[5] && b[5] >= h[4]
+                && b[6] <= h[7] && b[7] >= h[6] && b[8] <= h[9] && b[9] >= h[8] && b[10] <= h[11] && b[11] >= h[10];
+            let near = (0..3).map(|k| if d[k] >= 0.0 { b[6 + 2 * k] } else { b[7 + 2 * k] } * d[k]).sum::<f64>();
+            (meets, near)
+        };
+        let test = |ni: u32, mask: u64| -> (u64, f64) {
+            let (meets, near) = test(ni);
+            (if meets { mask } else { 0 }, near)
+        };
+        let (mut mask, _) = test(0, live);
+        let mut stack = [(0u32, 0u64); 64];
+        let mut sp = 0usize;
+        let mut node = 0u32;
+        while mask != 0 {
+            let nd = &self.nodes[node as usize];
+            if nd.count > 0 {
+                for pi in nd.first as usize..(nd.first + nd.count) as usize {
+                    let c = &self.prims[pi];
+                    // The capsule's depth range: rays whose span it misses skip it.
+                    let (z0, z1) = (c.p0.dot(d), (c.p0 + c.d).dot(d));
+                    let (near, far) = (z0.min(z1) - c.r * d_len - m_depth, z0.max(z1) + c.r * d_len + m_depth);
+                    let (nrm, rr) = c.axis_test(d);
+                    let al = c.along(d);
+                    let mut bits = mask & live;
+                    while bits != 0 {
+                        let i = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        if far < span[i].0 || near > span[i].1 {
+                            continue;
+                        }
+                        let r = &rays[i];
+                        let o = r.origin;
+                        // `entered`, with the direction's parts shared: the same operations.
+                        if rr.is_some_and(|rr| Capsule::axis_rejects(c.p0, o, nrm, rr)) {
+                            continue;
+                        }
+                        let Some((a, b)) = c.interval_along(&al, o, d) else { continue };
+                        if b <= tmin || a >= tmax || r.exclude.is_some_and(|e| c.strand as usize == e.strand && a <= e.t_exit) {
+                            continue;
+                        }
+                        let k = (i as u64) << 32 | c.strand as u64;
+                        if !ivs.iter().any(|v| v.0 == k) {
+                            distinct[i] += 1;
+                            if distinct[i] >= r.cap {
+                                // Enough: this ray's count is its cap.
+                                live &= !(1 << i);
+                            }
+                        }
+                        ivs.push((k, a, b));
+                    }
+                }
+                mask = 0;
+            } else {
+                let (l, r) = (nd.first, nd.first + 1);
+                let (ml, nl) = test(l, mask & live);
+                let (mr, nr) = test(r, mask & live);
+                if ml != 0 && mr != 0 {
+                    let ((near, mn), far) = if nl <= nr { ((l, ml), (r, mr)) } else { ((r, mr), (l, ml)) };
+                    if sp == stack.len() {
+                        return false;
+                    }
+                    stack[sp] = far;
+                    sp += 1;
+                    (node, mask) = (near, mn);
+                } else if ml != 0 {
+                    (node, mask) = (l, ml);
+                } else {
+                    (node, mask) = (r, mr);
+                }
+            }
+            while mask & live == 0 && sp > 0 {
+                sp -= 1;
+                (node, mask) = stack[sp];
+            }
+            mask &= live;
+        }
+        // Rays that reached their cap count it; the others count their merged intervals
+        // (sorted by ray, then strand and entry: per ray what count_merged counts).
+        for (i, r) in rays.iter().enumerate() {
+            if r.cap > 0 && live & (1 << i) == 0 {
+                out[i] = r.cap;
+            }
+        }
+        let mut cur: Option<(u64, f64)> = None;
+        ivs.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        for &(k, a, b) in ivs.iter() {
+            match cur {
+                Some((ck, end)) if ck == k && a <= end => cur = Some((ck, end.max(b))),
+                _ => {
+                    if live & (1 << (k >> 32)) != 0 {
+                        out[(k >> 32) as usize] += 1;
+                    }
+                    cur = Some((k, b));
+                }
+            }
+        }
+        for (o, r) in out.iter_mut().zip(rays) {
+            *o = (*o).min(r.cap);
+        }
+        true
     }
 
     fn collect_intervals(&self, o: DVec3, dir: DVec3, tmin: f64, tmax: f64, exclude: Option<Exclude>, ivs: &mut Vec<(u32, f64, f64)>) {
@@ -877,13 +1265,23 @@ impl Bvh {
     /// Front-to-back traversal. `visit(prim, t_limit)` returns Some(t) to shrink the search
     /// limit to t (a closer hit), None to keep it.
     #[inline]
-    fn traverse<F: FnMut(usize, f64) -> Option<f64>>(&self, o: DVec3, dir: DVec3, tmin: f64, t_lim: &mut f64, mut visit: F) {
+    fn traverse<F: FnMut(usize, f64) -> Option<f64>>(&self, o: DVec3, dir: DVec3, tmin: f64, t_lim: &mut f64, visit: F) {
+        self.traverse_counted::<false, F>(o, dir, tmin, t_lim, visit, &mut [0; 2]);
+    }
+
+    /// [`Bvh::traverse`], counting into `work` the box tests (work[0]) and the primitive
+    /// references visited (work[1]) when COUNT (compiled out otherwise).
+    #[inline]
+    fn traverse_counted<const COUNT: bool, F: FnMut(usize, f64) -> Option<f64>>(&self, o: DVec3, dir: DVec3, tmin: f64, t_lim: &mut f64, mut visit: F, work: &mut [u64; 2]) {
         if self.nodes.is_empty() {
             return;
         }
         let inv = DVec3::ONE / dir;
         let mut stack = [0u32; 64];
         let mut sp = 0usize;
+        if COUNT {
+            work[0] += 1;
+        }
         if self.nodes[0].bounds.hit(o, inv, tmin, *t_lim).is_none() {
             return;
         }
@@ -891,6 +1289,9 @@ impl Bvh {
         loop {
             let n = &self.nodes[node as usize];
             if n.count > 0 {
+                if COUNT {
+                    work[1] += n.count as u64;
+                }
                 for pi in n.first..n.first + n.count {
                     if let Some(t) = visit(pi as usize, *t_lim) {
                         *t_lim = t;
@@ -899,6 +1300,9 @@ impl Bvh {
             } else {
                 let l = n.first;
                 let r = n.first + 1;
+                if COUNT {
+                    work[0] += 2;
+                }
                 let hl = self.nodes[l as usize].bounds.hit(o, inv, tmin, *t_lim);
                 let hr = self.nodes[r as usize].bounds.hit(o, inv, tmin, *t_lim);
                 match (hl, hr) {
@@ -928,6 +1332,9 @@ impl Bvh {
                 }
                 sp -= 1;
                 let cand = stack[sp];
+                if COUNT {
+                    work[0] += 1;
+                }
                 // Re-test: the limit may have shrunk since the node was pushed.
                 if self.nodes[cand as usize].bounds.hit(o, inv, tmin, *t_lim).is_some() {
                     node = cand;
