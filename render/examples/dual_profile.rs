@@ -206,7 +206,10 @@ fn main() {
             out.stats.hair_samples
         );
     }
-    components(&scene);
+    // `--render-only`: the whole renders without the components (timing runs).
+    if !args.iter().any(|a| a == "--render-only") {
+        components(&scene);
+    }
     if path_spp > 0 {
         let st = RenderSettings { mode: Mode::Path, spp: path_spp, ..base.clone() };
         let (c0, t0) = (cpu_seconds(), Instant::now());

@@ -970,12 +970,21 @@ impl Bvh {
     /// capsule where it touches its box, about 1e-16 relative), which the margins include.
     pub fn count_crossings_bundle(&self, dir: DVec3, tmin: f64, tmax: f64, rays: &[CountRay], out: &mut [usize]) {
         assert_eq!(rays.len(), out.len(), "count_crossings_bundle: one output per ray");
-        let usable = dir.is_finite() && dir.length_squared() > 0.0 && tmin.is_finite();
+        let usable = dir.is_finite() && dir.length_squared() > 0.0 && tmin.is_finite() && !(tmax < tmin);
         for (chunk, out) in rays.chunks(BUNDLE).zip(out.chunks_mut(BUNDLE)) {
-            let done = usable && BUNDLE_SCRATCH.with(|cell| self.count_chunk(dir, tmin, tmax, chunk, out, &mut cell.borrow_mut()));
+            // The per-ray arrays sized for the chunk (a pixel's few rays).
+            let done = usable
+                && BUNDLE_SCRATCH.with(|cell| {
+                    let ivs = &mut cell.borrow_mut();
+                    match chunk.len() {
+                        0..=4 => self.count_chunk::<4>(dir, tmin, tmax, chunk, out, ivs),
+                        5..=16 => self.count_chunk::<16>(dir, tmin, tmax, chunk, out, ivs),
+                        _ => self.count_chunk::<BUNDLE>(dir, tmin, tmax, chunk, out, ivs),
+                    }
+                });
             if !done {
-                // A degenerate direction, non-finite origins or a stack overflow (a hierarchy
-                // deeper than 64 levels): one ray at a time.
+                // A degenerate direction or span, non-finite origins, or a stack overflow (a
+                // hierarchy deeper than 64 levels): one ray at a time.
                 for (r, o) in chunk.iter().zip(out.iter_mut()) {
                     *o = self.count_crossings_capped(r.origin, dir, tmin, tmax, r.exclude, r.cap);
                 }
@@ -983,12 +992,12 @@ impl Bvh {
         }
     }
 
-    /// One chunk (at most [`BUNDLE`] rays) of [`Bvh::count_crossings_bundle`]; false when it
-    /// cannot be traced as a bundle (`out` is then to be filled otherwise). `ivs` is scratch for
-    /// (ray << 32 | strand, t_in, t_out).
-    fn count_chunk(&self, d: DVec3, tmin: f64, tmax: f64, rays: &[CountRay], out: &mut [usize], ivs: &mut Vec<(u64, f64, f64)>) -> bool {
+    /// One chunk (at most N <= [`BUNDLE`] rays) of [`Bvh::count_crossings_bundle`]; false when
+    /// it cannot be traced as a bundle (`out` is then to be filled otherwise). `ivs` is scratch
+    /// for (ray << 32 | strand, t_in, t_out).
+    fn count_chunk<const N: usize>(&self, d: DVec3, tmin: f64, tmax: f64, rays: &[CountRay], out: &mut [usize], ivs: &mut Vec<(u64, f64, f64)>) -> bool {
         let n = rays.len();
-        debug_assert!(n <= BUNDLE);
+        debug_assert!(n <= N && N <= BUNDLE);
         ivs.clear();
         out.fill(0);
         if self.nodes.is_empty() || n == 0 {
@@ -997,7 +1006,7 @@ impl Bvh {
         let dd = d.length_squared();
         let d_len = dd.sqrt();
         let fresh;
-        let proj = match self.line_boxes.iter().map(|slot| slot.get_or_init(|| LineBoxes::new(&self.nodes, d))).find(|p| p.dir == d) {
+        let boxes = match self.line_boxes.iter().map(|slot| slot.get_or_init(|| LineBoxes::new(&self.nodes, d))).find(|p| p.dir == d) {
             Some(p) => p,
             None => {
                 fresh = LineBoxes { nodes: Vec::new(), ..LineBoxes::new(&self.nodes[..1], d) };
@@ -1011,56 +1020,59 @@ impl Bvh {
         if !scale.is_finite() {
             return false;
         }
-        // Per ray the depth range [lo, hi] (in units of p . d) of its span; for the bundle
-        // the ranges of its rays' o x d and coordinates over their spans (each widened by the
+        // Per ray the depth range (in units of p . d) of its span; for the bundle the ranges
+        // of its rays' o x d and of their coordinates over their spans (each widened by the
         // rays' rounding margin; the boxes carry theirs).
-        let m_depth = (proj.margin + 1e-6 * scale) * d_len;
+        let m_depth = (boxes.margin + 1e-6 * scale) * d_len;
         let m_o = 1e-6 * scale;
-        let mut span = [(0.0, 0.0); BUNDLE];
+        let mut span = [(0.0, 0.0); N];
         let mut live = 0u64;
-        let mut hull = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        let mut hull = [f64::INFINITY, f64::NEG_INFINITY].repeat(6);
         for (i, r) in rays.iter().enumerate() {
+            // Cap 0 is 0 without a traversal.
+            if r.cap == 0 {
+                continue;
+            }
+            live |= 1 << i;
             let o = r.origin;
             let s = o.dot(d);
             span[i] = (s + tmin * dd - m_depth, if tmax == f64::INFINITY { f64::INFINITY } else { s + tmax * dd + m_depth });
-            // Cap 0 is 0 without a traversal.
-            if r.cap > 0 {
-                live |= 1 << i;
-                let w = o.cross(d);
-                for k in 0..3 {
-                    hull[2 * k] = hull[2 * k].min(w[k] - m_o * d_len);
-                    hull[2 * k + 1] = hull[2 * k + 1].max(w[k] + m_o * d_len);
-                    let (a, b) = if d[k] == 0.0 {
-                        (o[k], o[k])
-                    } else {
-                        let (a, b) = (o[k] + tmin * d[k], o[k] + tmax * d[k]);
-                        (a.min(b), a.max(b))
-                    };
-                    hull[6 + 2 * k] = hull[6 + 2 * k].min(a - m_o);
-                    hull[7 + 2 * k] = hull[7 + 2 * k].max(b + m_o);
-                }
+            let w = o.cross(d);
+            for k in 0..3 {
+                hull[2 * k] = hull[2 * k].min(w[k] - m_o * d_len);
+                hull[2 * k + 1] = hull[2 * k + 1].max(w[k] + m_o * d_len);
+                let (a, b) = if d[k] == 0.0 {
+                    (o[k], o[k])
+                } else {
+                    let (a, b) = (o[k] + tmin * d[k], o[k] + tmax * d[k]);
+                    (a.min(b), a.max(b))
+                };
+                hull[6 + 2 * k] = hull[6 + 2 * k].min(a - m_o);
+                hull[7 + 2 * k] = hull[7 + 2 * k].max(b + m_o);
             }
         }
-        let mut distinct = [0usize; BUNDLE];
-        // Whether node `ni`'s box may meet a ray of the bundle, and a depth to order by.
-        let test = |ni: u32| -> (bool, f64) {
-            let b = if proj.nodes.is_empty() { proj.prepare(&self.nodes[ni as usize].bounds) } else { proj.nodes[ni as usize] };
-            let h = &hull;
+        if live == 0 {
+            return true;
+        }
+        let h: [f64; 12] = hull.try_into().expect("12 ranges");
+        // Whether node `ni`'s box may meet a ray of the bundle, and its nearest corner's depth
+        // (to visit nearer children first: the capped counts stop early).
+        let test = |ni: u32| -> Option<f64> {
+            let b = if boxes.nodes.is_empty() { boxes.prepare(&self.nodes[ni as usize].bounds) } else { boxes.nodes[ni as usize] };
             let meets = b[0] <= h[1] && b[1] >= h[0] && b[2] <= h[3] && b[3] >= h[2] && b[4] <= h[5] && b[5] >= h[4]
                 && b[6] <= h[7] && b[7] >= h[6] && b[8] <= h[9] && b[9] >= h[8] && b[10] <= h[11] && b[11] >= h[10];
-            let near = (0..3).map(|k| if d[k] >= 0.0 { b[6 + 2 * k] } else { b[7 + 2 * k] } * d[k]).sum::<f64>();
-            (meets, near)
+            meets.then(|| (0..3).map(|k| if d[k] >= 0.0 { b[6 + 2 * k] } else { b[7 + 2 * k] } * d[k]).sum::<f64>())
         };
-        let test = |ni: u32, mask: u64| -> (u64, f64) {
-            let (meets, near) = test(ni);
-            (if meets { mask } else { 0 }, near)
-        };
-        let (mut mask, _) = test(0, live);
-        let mut stack = [(0u32, 0u64); 64];
+        if test(0).is_none() {
+            return true;
+        }
+        let mut distinct = [0usize; N];
+        let mut stack = [0u32; 64];
         let mut sp = 0usize;
         let mut node = 0u32;
-        while mask != 0 {
+        loop {
             let nd = &self.nodes[node as usize];
+            let mut next = None;
             if nd.count > 0 {
                 for pi in nd.first as usize..(nd.first + nd.count) as usize {
                     let c = &self.prims[pi];
@@ -1069,7 +1081,7 @@ impl Bvh {
                     let (near, far) = (z0.min(z1) - c.r * d_len - m_depth, z0.max(z1) + c.r * d_len + m_depth);
                     let (nrm, rr) = c.axis_test(d);
                     let al = c.along(d);
-                    let mut bits = mask & live;
+                    let mut bits = live;
                     while bits != 0 {
                         let i = bits.trailing_zeros() as usize;
                         bits &= bits - 1;
@@ -1078,7 +1090,7 @@ impl Bvh {
                         }
                         let r = &rays[i];
                         let o = r.origin;
-                        // `entered`, with the direction's parts shared: the same operations.
+                        // `entered`, its direction-only parts shared: the same operations.
                         if rr.is_some_and(|rr| Capsule::axis_rejects(c.p0, o, nrm, rr)) {
                             continue;
                         }
@@ -1097,30 +1109,34 @@ impl Bvh {
                         ivs.push((k, a, b));
                     }
                 }
-                mask = 0;
             } else {
                 let (l, r) = (nd.first, nd.first + 1);
-                let (ml, nl) = test(l, mask & live);
-                let (mr, nr) = test(r, mask & live);
-                if ml != 0 && mr != 0 {
-                    let ((near, mn), far) = if nl <= nr { ((l, ml), (r, mr)) } else { ((r, mr), (l, ml)) };
-                    if sp == stack.len() {
-                        return false;
+                next = match (test(l), test(r)) {
+                    (Some(nl), Some(nr)) => {
+                        let (near, far) = if nl <= nr { (l, r) } else { (r, l) };
+                        if sp == stack.len() {
+                            return false;
+                        }
+                        stack[sp] = far;
+                        sp += 1;
+                        Some(near)
                     }
-                    stack[sp] = far;
-                    sp += 1;
-                    (node, mask) = (near, mn);
-                } else if ml != 0 {
-                    (node, mask) = (l, ml);
-                } else {
-                    (node, mask) = (r, mr);
+                    (Some(_), None) => Some(l),
+                    (None, Some(_)) => Some(r),
+                    (None, None) => None,
+                };
+            }
+            if live == 0 {
+                break;
+            }
+            match next {
+                Some(nx) => node = nx,
+                None if sp > 0 => {
+                    sp -= 1;
+                    node = stack[sp];
                 }
+                None => break,
             }
-            while mask & live == 0 && sp > 0 {
-                sp -= 1;
-                (node, mask) = stack[sp];
-            }
-            mask &= live;
         }
         // Rays that reached their cap count it; the others count their merged intervals
         // (sorted by ray, then strand and entry: per ray what count_merged counts).

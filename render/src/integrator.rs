@@ -52,7 +52,7 @@
 //!
 //! `dual` adds the local multiple backscatter d_b f_back (energy 4 A_b over the sphere) with
 //! its own longitudinal weights; `single` keeps only the unscattered light (hard occlusion).
-use crate::bvh::{Bvh, Hit};
+use crate::bvh::{Bvh, CountRay, Hit};
 use crate::camera::Camera;
 use crate::density::{DensityGrids, FibreMoments, GridLayout};
 use crate::image_io::Image;
@@ -524,6 +524,11 @@ pub(crate) struct PixelSamples {
     responses: Vec<(u32, [f64; 3])>,
     cached_counts: Vec<f64>,
     counts: Vec<f64>,
+    /// [`light_counts_bundled`]: the shadow rays of the hits toward one light, their counts,
+    /// and per sample its counts toward every light (one row of lights per sample).
+    count_rays: Vec<CountRay>,
+    count_out: Vec<usize>,
+    sample_counts: Vec<f64>,
 }
 
 /// Hits shaded together: the representative sample (an index into
@@ -722,12 +727,13 @@ fn shade_lights_by_counts(scene: &RenderScene, settings: &RenderSettings, prep: 
     }
     px.responses.clear();
     px.cached_counts.clear();
+    let bundled = light_counts_bundled(scene, settings, px);
     for i in 0..px.samples.len() {
         let Some((hit, _)) = &px.samples[i] else { continue };
         let g = px.member[i];
         px.counts.clear();
         for li in 0..nl {
-            px.counts.push(light_count(scene, settings, prep, hit, li));
+            px.counts.push(if bundled { px.sample_counts[i * nl + li] } else { light_count(scene, settings, prep, hit, li) });
         }
         let found = px.responses.iter().enumerate().find(|(k, r)| r.0 == g && px.cached_counts[k * nl..(k + 1) * nl] == px.counts[..]).map(|(_, r)| r.1);
         let l = match found {
@@ -794,7 +800,7 @@ fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hi
 fn light_count(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, li: usize) -> f64 {
     // Light queries start at the surface point the camera ray entered (not the axis, which in
     // interpenetrating hair often lies inside another strand).
-    let (x, u) = (hit.point, hit.tangent);
+    let x = hit.point;
     let wi = scene.lights[li].direction;
     let ex = scene.bvh.self_exclusion(hit.strand, hit.segment, x, wi);
     if settings.mode == Mode::Single {
@@ -802,20 +808,8 @@ fn light_count(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, 
     }
     match settings.fibre_count {
         FibreCount::Rays => {
-            let cap = if settings.count_bound > 0.0 || scene.shading.d_f == 0.0 {
-                let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
-                scene.shading.count_cap(wi.dot(u).clamp(-1.0, 1.0).asin(), sigma, settings.count_bound)
-            } else {
-                usize::MAX
-            };
-            let n = scene.bvh.count_crossings_capped(x, wi, 0.0, f64::INFINITY, Some(ex), cap);
-            // At the cap the light through the fibres is dropped (n = infinity: T_f = 0): it is
-            // at most the bound (or, with d_f = 0, weightless).
-            if cap != usize::MAX && n >= cap {
-                f64::INFINITY
-            } else {
-                n as f64
-            }
+            let cap = count_cap(scene, settings, hit, wi);
+            count_value(scene.bvh.count_crossings_capped(x, wi, 0.0, f64::INFINITY, Some(ex), cap), cap)
         }
         FibreCount::Grid => {
             // The grid's mean can be fractional and a little off at the surface; an exact
@@ -828,6 +822,61 @@ fn light_count(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, 
             }
         }
     }
+}
+
+/// The most fibres [`light_count`] counts toward direction `wi` from `hit` in `dual` mode
+/// with [`FibreCount::Rays`] (usize::MAX: no cap; see [`RenderSettings::count_bound`]).
+fn count_cap(scene: &RenderScene, settings: &RenderSettings, hit: &Hit, wi: DVec3) -> usize {
+    if settings.count_bound > 0.0 || scene.shading.d_f == 0.0 {
+        let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
+        scene.shading.count_cap(wi.dot(hit.tangent).clamp(-1.0, 1.0).asin(), sigma, settings.count_bound)
+    } else {
+        usize::MAX
+    }
+}
+
+/// The n of a capped count `n` (at most `cap`): at the cap the light through the fibres is
+/// dropped (n = infinity: T_f = 0): it is at most the bound (or, with d_f = 0, weightless).
+fn count_value(n: usize, cap: usize) -> f64 {
+    if cap != usize::MAX && n >= cap {
+        f64::INFINITY
+    } else {
+        n as f64
+    }
+}
+
+/// [`light_count`] for every hit of `px.samples` and every light, into `px.sample_counts`
+/// (row of lights per sample; misses' rows unused), in `dual` mode with [`FibreCount::Rays`]:
+/// a pixel's shadow rays toward one directional light are parallel and start close together,
+/// so they are counted in one traversal ([`Bvh::count_crossings_bundle`], the same counts as
+/// one ray at a time). False (nothing computed) in the other modes.
+fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut PixelSamples) -> bool {
+    if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
+        return false;
+    }
+    let nl = scene.lights.len();
+    px.sample_counts.clear();
+    px.sample_counts.resize(px.samples.len() * nl, 0.0);
+    for (li, light) in scene.lights.iter().enumerate() {
+        let wi = light.direction;
+        px.count_rays.clear();
+        for (hit, _) in px.samples.iter().flatten() {
+            // As light_count: from the surface point the camera ray entered.
+            let exclude = Some(scene.bvh.self_exclusion(hit.strand, hit.segment, hit.point, wi));
+            px.count_rays.push(CountRay { origin: hit.point, exclude, cap: count_cap(scene, settings, hit, wi) });
+        }
+        px.count_out.clear();
+        px.count_out.resize(px.count_rays.len(), 0);
+        scene.bvh.count_crossings_bundle(wi, 0.0, f64::INFINITY, &px.count_rays, &mut px.count_out);
+        let mut j = 0;
+        for (i, s) in px.samples.iter().enumerate() {
+            if s.is_some() {
+                px.sample_counts[i * nl + li] = count_value(px.count_out[j], px.count_rays[j].cap);
+                j += 1;
+            }
+        }
+    }
+    true
 }
 
 /// The response (per unit irradiance) toward wo of a fibre of tangent u and absorption sigma
