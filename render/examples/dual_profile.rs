@@ -180,9 +180,15 @@ fn main() {
                         continue;
                     }
                     let rs = RenderSettings { mode, spp: s, ..base.clone() };
-                    let (c0, t0) = (cpu_seconds_fine(), Instant::now());
-                    let out = render(&scene, &rs, &|_, _| {}).expect("render");
-                    let (cpu, wall) = (cpu_seconds_fine() - c0, t0.elapsed().as_secs_f64());
+                    // Best of --repeat renders (1 by default).
+                    let repeat: usize = arg("--repeat").map_or(1, |v| v.parse().expect("--repeat"));
+                    let (mut cpu, mut wall, mut out) = (f64::INFINITY, f64::INFINITY, None);
+                    for _ in 0..repeat.max(1) {
+                        let (c0, t0) = (cpu_seconds_fine(), Instant::now());
+                        out = Some(render(&scene, &rs, &|_, _| {}).expect("render"));
+                        (cpu, wall) = (cpu.min(cpu_seconds_fine() - c0), wall.min(t0.elapsed().as_secs_f64()));
+                    }
+                    let out = out.expect("one render");
                     let hash = out.image.pixels.iter().flatten().fold(0xcbf29ce484222325u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x100000001b3));
                     println!("  {} {s} spp render: {cpu:.3} s CPU, {wall:.3} s wall, {:.3} us CPU a hair sample; image hash {hash:016x}", mode.name(), cpu * 1e6 / out.stats.hair_samples as f64);
                 }

@@ -469,8 +469,12 @@ pub enum Split {
 }
 
 impl Default for Split {
+    /// No splitting: on the bench's swatch (docs/render.md, "Session 6: traversal") the split
+    /// hierarchies cut the camera rays' box and capsule tests by at most 12 and 26 % for up
+    /// to twice the memory and three times the build time, and the measured times did not
+    /// clearly move.
     fn default() -> Split {
-        Split::MinArea { max: 4, gain: 0.1 }
+        Split::None
     }
 }
 
@@ -1753,5 +1757,187 @@ mod tests {
             }
             assert_eq!(bvh.occluded(o, d, 0.0, tmax, None), brute > 0);
         }
+    }
+
+    /// A dense wavy swatch (the bench's kind of hair, smaller): 600 strands over 3 units, about
+    /// 20 layers deep, segments 13 radii long.
+    fn dense_swatch() -> FiberGeometry {
+        use crate::generate::{swatch, SwatchSpec};
+        let model = swatch(&SwatchSpec { strands: 600, points_per_strand: 25, root_x: [-1.5, 1.5], span: 4.0, ..SwatchSpec::default() }).unwrap();
+        let mut g = FiberGeometry::new();
+        for s in &model.strands {
+            g.push_strand(&s.points, &s.t_at_points(), s.radius * 0.25);
+        }
+        g
+    }
+
+    /// Rays that stress the hierarchies: random ones through the hair, rays along strands (from
+    /// a point on a segment's axis along it, and from outside along the axis line), rays aimed
+    /// at joints (where consecutive capsules overlap), and from inside a fibre.
+    fn stress_rays(g: &FiberGeometry, seed: u64, n: usize) -> Vec<(DVec3, DVec3)> {
+        let (lo, hi) = g.bounds().unwrap();
+        let mut rng = Rng::new(seed, 0);
+        let mut rays = Vec::new();
+        for k in 0..n {
+            let s = (rng.uniform() * g.strand_count() as f64) as usize % g.strand_count();
+            let pts = g.strand_points(s);
+            let j = (rng.uniform() * (pts.len() - 1) as f64) as usize % (pts.len() - 1);
+            let (a, b) = (pts[j], pts[j + 1]);
+            let dir = uniform_sphere(rng.uniform(), rng.uniform());
+            rays.push(match k % 5 {
+                0 => {
+                    let p = lo + (hi - lo) * DVec3::new(rng.uniform(), rng.uniform(), rng.uniform());
+                    (p - dir * 10.0, dir)
+                }
+                1 => (a + (b - a) * rng.uniform(), (b - a).normalize()),
+                2 => (a - (b - a) * 3.0, b - a),
+                3 => (a + dir * 5.0, -dir),
+                _ => (a + (b - a) * rng.uniform() + dir * 0.3 * g.radius[s], dir),
+            });
+        }
+        rays
+    }
+
+    #[test]
+    fn split_hierarchies_answer_every_query_bit_for_bit() {
+        for (gi, g) in [random_geometry(300, 3), dense_swatch()].into_iter().enumerate() {
+            let base = Bvh::build_with(g.clone(), Split::None);
+            let rays = stress_rays(&g, 17 + gi as u64, 1500);
+            let mut splits = 0;
+            for split in [Split::Fixed(2), Split::Fixed(3), Split::MinArea { max: 4, gain: 0.0 }, Split::default()] {
+                let bvh = Bvh::build_with(g.clone(), split);
+                let (refs, caps) = bvh.reference_count();
+                assert_eq!(caps, g.segment_count());
+                if refs > caps {
+                    splits += 1;
+                }
+                let (mut hits, mut counted) = (0, 0);
+                for (ri, &(o, d)) in rays.iter().enumerate() {
+                    let want = base.intersect(o, d, 0.0, f64::INFINITY, None);
+                    let got = bvh.intersect(o, d, 0.0, f64::INFINITY, None);
+                    assert!(same_hit(&got, &want), "geometry {gi} {split:?} ray {ri}: {got:?} vs {want:?}");
+                    hits += want.is_some() as usize;
+                    if gi == 0 {
+                        // And against every capsule (the closest entry after 0).
+                        let brute = brute_closest(&g, o, d);
+                        assert_eq!(got.map(|h| h.distance), brute.map(|b| b.0), "{split:?} ray {ri} vs brute force");
+                    }
+                    // From the hit, its own fibre excluded, as the shading's queries.
+                    let (o2, ex) = match want {
+                        Some(h) => (h.point, Some(base.self_exclusion(h.strand, h.segment, h.point, d))),
+                        None => (o, None),
+                    };
+                    for (oo, e) in [(o, None), (o2, ex)] {
+                        let n = base.count_crossings(oo, d, 0.0, f64::INFINITY, e);
+                        counted += (n > 1) as usize;
+                        assert_eq!(bvh.count_crossings(oo, d, 0.0, f64::INFINITY, e), n, "geometry {gi} {split:?} ray {ri}");
+                        assert_eq!(bvh.count_crossings(oo, d, 0.0, 2.0, e), base.count_crossings(oo, d, 0.0, 2.0, e));
+                        for cap in [1, 2, 3, 7] {
+                            assert_eq!(bvh.count_crossings_capped(oo, d, 0.0, f64::INFINITY, e, cap), n.min(cap), "{split:?} cap {cap}");
+                        }
+                        assert_eq!(bvh.occluded(oo, d, 0.0, f64::INFINITY, e), n > 0);
+                        let h = bvh.intersect(oo, d, 0.0, f64::INFINITY, e);
+                        assert!(same_hit(&h, &base.intersect(oo, d, 0.0, f64::INFINITY, e)));
+                    }
+                }
+                assert!(hits > rays.len() / 3 && counted > rays.len() / 10, "geometry {gi}: {hits} hits, {counted} counts above 1");
+                // Parallel bundles (an orthographic camera's) over the hair.
+                let (lo, hi) = g.bounds().unwrap();
+                let d = DVec3::new(0.2, -0.1, -1.0);
+                let bundle: Vec<(DVec3, DVec3)> = (0..200).map(|k| (lo + (hi - lo) * DVec3::new((k % 20) as f64 / 19.0, (k / 20) as f64 / 9.0, 0.5) - d * 20.0, d)).collect();
+                bvh.intersect_bundle(&bundle, |i, h| assert!(same_hit(&h, &base.intersect(bundle[i].0, d, 0.0, f64::INFINITY, None))));
+                // Everything accepted: the same overall bounds; a crop holds every hit in it.
+                let all = |_: DVec3, _: DVec3| (true, false);
+                assert_eq!(bvh.bounds_where(&all), base.bounds_where(&all));
+                let mid = (lo + hi) * 0.5;
+                let crop = move |l: DVec3, h: DVec3| (l.x <= mid.x, h.x <= mid.x);
+                let (clo, chi) = bvh.bounds_where(&crop).unwrap();
+                for &(o, d) in &rays {
+                    if let Some(h) = base.intersect(o, d, 0.0, f64::INFINITY, None) {
+                        if h.point.x < mid.x - 2.0 * g.radius[h.strand] {
+                            assert!(h.point.cmpge(clo).all() && h.point.cmple(chi).all(), "{:?} outside the crop's bounds", h.point);
+                        }
+                    }
+                }
+            }
+            assert!(splits >= 3, "geometry {gi}: the splits split nothing");
+        }
+    }
+
+    #[test]
+    fn count_bundles_equal_per_ray_counts() {
+        let g = dense_swatch();
+        for split in [Split::None, Split::Fixed(2)] {
+            let bvh = Bvh::build_with(g.clone(), split);
+            let (lo, hi) = g.bounds().unwrap();
+            let mut rng = Rng::new(5, 0);
+            // Directions: the bench light's, axis-aligned ones (zero components), oblique.
+            let dirs = [DVec3::new(0.3, 0.5, 1.0).normalize(), DVec3::Z, -DVec3::X, DVec3::new(0.0, 1.0, 1.0), DVec3::new(-0.7, 0.1, -0.2)];
+            let cam = DVec3::new(0.05, 0.02, -1.0);
+            let (mut n_rays, mut nonzero, mut bundles) = (0, 0, 0);
+            for (di, &d) in dirs.iter().enumerate() {
+                // Camera hits of pixels' samples (nearby origins) with their self-exclusion,
+                // and points scattered in the hair without one.
+                for size in [1usize, 3, 4, 16, 70] {
+                    for _ in 0..12 {
+                        let c = lo + (hi - lo) * DVec3::new(rng.uniform(), rng.uniform(), 0.5);
+                        let mut rays = Vec::new();
+                        for k in 0..size {
+                            let p = c + DVec3::new(rng.uniform(), rng.uniform(), 0.0) * 0.05 * (1 + k % 3) as f64;
+                            if k % 4 == 3 {
+                                rays.push(CountRay { origin: p, exclude: None, cap: usize::MAX });
+                            } else if let Some(h) = bvh.intersect(p - cam * 10.0, cam, 0.0, f64::INFINITY, None) {
+                                let ex = bvh.self_exclusion(h.strand, h.segment, h.point, d);
+                                rays.push(CountRay { origin: h.point, exclude: Some(ex), cap: [usize::MAX, 0, 1, 2, 3, 5][k % 6] });
+                            }
+                        }
+                        for (tmin, tmax) in [(0.0, f64::INFINITY), (0.01, 0.7)] {
+                            let mut out = vec![usize::MAX; rays.len()];
+                            bvh.count_crossings_bundle(d, tmin, tmax, &rays, &mut out);
+                            bundles += 1;
+                            for (i, r) in rays.iter().enumerate() {
+                                let want = bvh.count_crossings_capped(r.origin, d, tmin, tmax, r.exclude, r.cap);
+                                assert_eq!(out[i], want, "direction {di} bundle of {size}, ray {i} {r:?} span {tmin}..{tmax}");
+                                n_rays += 1;
+                                nonzero += (want > 0) as usize;
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(nonzero > n_rays / 5 && nonzero < n_rays, "{nonzero} of {n_rays} counts above 0: not a test of both");
+            assert!(bundles > 500);
+            // Empty and degenerate input.
+            bvh.count_crossings_bundle(DVec3::Z, 0.0, f64::INFINITY, &[], &mut []);
+            let r = [CountRay { origin: DVec3::ZERO, exclude: None, cap: usize::MAX }];
+            let mut out = [7usize];
+            bvh.count_crossings_bundle(DVec3::ZERO, 0.0, f64::INFINITY, &r, &mut out);
+            assert_eq!(out[0], bvh.count_crossings(DVec3::ZERO, DVec3::ZERO, 0.0, f64::INFINITY, None));
+        }
+        let empty = Bvh::build(FiberGeometry::new());
+        let mut out = [9usize; 2];
+        empty.count_crossings_bundle(DVec3::Z, 0.0, f64::INFINITY, &[CountRay { origin: DVec3::ZERO, exclude: None, cap: 3 }; 2], &mut out);
+        assert_eq!(out, [0, 0]);
+    }
+
+    #[test]
+    fn a_repeated_reference_merges_and_ties_with_itself() {
+        // Three pieces of one long diagonal capsule: a ray along its axis meets all three
+        // references, and still counts one crossing, is occluded once, and hits the capsule.
+        let mut g = FiberGeometry::new();
+        g.push_strand(&[DVec3::ZERO, DVec3::new(3.0, 2.0, 1.0)], &[0.0, 1.0], 0.05);
+        let bvh = Bvh::build_with(g, Split::Fixed(3));
+        assert_eq!(bvh.reference_count(), (3, 1));
+        let d = DVec3::new(3.0, 2.0, 1.0).normalize();
+        let o = -d;
+        let ([_, refs, distinct], n) = bvh.query_work(o, d, None, true);
+        assert_eq!((refs, distinct, n), (3, 1, 1.0));
+        assert_eq!(bvh.count_crossings(o, d, 0.0, f64::INFINITY, None), 1);
+        assert_eq!(bvh.count_crossings_capped(o, d, 0.0, f64::INFINITY, None, 2), 1);
+        let h = bvh.intersect(o, d, 0.0, f64::INFINITY, None).unwrap();
+        assert!((h.distance - 0.95).abs() < 1e-12 && h.segment == 0);
+        let mut out = [0usize; 2];
+        bvh.count_crossings_bundle(d, 0.0, f64::INFINITY, &[CountRay { origin: o, exclude: None, cap: usize::MAX }, CountRay { origin: o, exclude: None, cap: 1 }], &mut out);
+        assert_eq!(out, [1, 1]);
     }
 }

@@ -690,14 +690,25 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         }
     } else {
         // Per sample, summed in sample order (the path tracer's draws follow the hits).
-        for s in &px.samples {
+        // Path mode: the next-event rays of the paths' first vertices (the camera hits) toward
+        // each light in one bundle, as dual mode's counts (the occlusion is a count capped at
+        // 1; the same visibility as one ray at a time).
+        let nl = scene.lights.len();
+        let first_shadows = settings.mode == Mode::Path && std::env::var_os("NOBUNDLE").is_none();
+        if first_shadows {
+            bundle_counts(scene, px, |_, _| 1, |n, _| n as f64);
+        }
+        for (i, s) in px.samples.iter().enumerate() {
             let l = match s {
                 None => scene.background,
                 Some((hit, wo)) => {
                     shadings += 1;
                     match settings.mode {
                         Mode::Dual | Mode::Single => shade_hit(scene, settings, prep, hit, *wo, Terms::ALL),
-                        Mode::Path => crate::path_tracer::radiance(scene, settings, hit, *wo, &mut rng),
+                        Mode::Path => {
+                            let occluded = first_shadows.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
+                            crate::path_tracer::radiance_from(scene, settings, hit, *wo, &mut rng, occluded)
+                        }
                     }
                 }
             };
@@ -851,9 +862,18 @@ fn count_value(n: usize, cap: usize) -> f64 {
 /// so they are counted in one traversal ([`Bvh::count_crossings_bundle`], the same counts as
 /// one ray at a time). False (nothing computed) in the other modes.
 fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut PixelSamples) -> bool {
-    if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
+    if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays || std::env::var_os("NOBUNDLE").is_some() {
         return false;
     }
+    bundle_counts(scene, px, |hit, wi| count_cap(scene, settings, hit, wi), count_value);
+    true
+}
+
+/// Per hit of `px.samples` and light, `value(count, cap)` of its capped fibre count (cap
+/// `cap(hit, wi)`) from the hit's entry point toward the light, its own fibre excluded (as
+/// [`light_count`] and the path tracer's next-event rays), into `px.sample_counts` (a row of
+/// lights per sample; misses' rows unused): one [`Bvh::count_crossings_bundle`] per light.
+fn bundle_counts(scene: &RenderScene, px: &mut PixelSamples, cap: impl Fn(&Hit, DVec3) -> usize, value: impl Fn(usize, usize) -> f64) {
     let nl = scene.lights.len();
     px.sample_counts.clear();
     px.sample_counts.resize(px.samples.len() * nl, 0.0);
@@ -863,7 +883,7 @@ fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut
         for (hit, _) in px.samples.iter().flatten() {
             // As light_count: from the surface point the camera ray entered.
             let exclude = Some(scene.bvh.self_exclusion(hit.strand, hit.segment, hit.point, wi));
-            px.count_rays.push(CountRay { origin: hit.point, exclude, cap: count_cap(scene, settings, hit, wi) });
+            px.count_rays.push(CountRay { origin: hit.point, exclude, cap: cap(hit, wi) });
         }
         px.count_out.clear();
         px.count_out.resize(px.count_rays.len(), 0);
@@ -871,12 +891,11 @@ fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut
         let mut j = 0;
         for (i, s) in px.samples.iter().enumerate() {
             if s.is_some() {
-                px.sample_counts[i * nl + li] = count_value(px.count_out[j], px.count_rays[j].cap);
+                px.sample_counts[i * nl + li] = value(px.count_out[j], px.count_rays[j].cap);
                 j += 1;
             }
         }
     }
-    true
 }
 
 /// The response (per unit irradiance) toward wo of a fibre of tangent u and absorption sigma

@@ -253,6 +253,15 @@ impl<'a> LobeSampler<'a> {
 
 /// Radiance toward `wo` leaving the fibre at `hit`, by path tracing (one path).
 pub fn radiance(scene: &RenderScene, settings: &RenderSettings, hit: &Hit, wo: DVec3, rng: &mut Rng) -> [f64; 3] {
+    radiance_from(scene, settings, hit, wo, rng, None)
+}
+
+/// [`radiance`] given, when `first_occluded` is Some, the next-event visibility of its first
+/// vertex (`hit`): per light, nonzero when the light is occluded from `hit.point` with
+/// `hit`'s fibre excluded (what the path computes there itself otherwise; the integrator
+/// traces a pixel's such rays in one bundle, `Bvh::count_crossings_bundle`). The same path
+/// and the same radiance either way.
+pub fn radiance_from(scene: &RenderScene, settings: &RenderSettings, hit: &Hit, wo: DVec3, rng: &mut Rng, first_occluded: Option<&[f64]>) -> [f64; 3] {
     let model = &scene.shading.model;
     let mut l = [0.0; 3];
     let mut thr = [1.0f64; 3];
@@ -265,10 +274,13 @@ pub fn radiance(scene: &RenderScene, settings: &RenderSettings, hit: &Hit, wo: D
         let u = hit.tangent;
         let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
         // Next-event estimation to the directional lights.
-        for light in &scene.lights {
+        for (li, light) in scene.lights.iter().enumerate() {
             let wi = light.direction;
-            let ex = scene.bvh.self_exclusion(hit.strand, hit.segment, x, wi);
-            if scene.bvh.occluded(x, wi, 0.0, f64::INFINITY, Some(ex)) {
+            let occluded = match first_occluded {
+                Some(o) if bounce == 0 => o[li] > 0.0,
+                _ => scene.bvh.occluded(x, wi, 0.0, f64::INFINITY, Some(scene.bvh.self_exclusion(hit.strand, hit.segment, x, wi))),
+            };
+            if occluded {
                 continue;
             }
             let s = model.eval_rgb(wi, wo, u, sigma);
@@ -343,15 +355,14 @@ mod tests {
     /// seed, same shadow-ray origin and self-exclusion, same S). Any difference in how the two
     /// modes treat the light, the hit point or the fibre's own tube shows here, and it would be
     /// part of every dual-vs-path comparison (docs/render.md, "Session 4: dual vs path bias").
-    #[test]
-    fn one_bounce_without_ambient_is_single_mode() {
+    /// A few layers of wavy, tilted fibres along y under a grazing light from the side, so that
+    /// many camera hits are shadowed and tangents vary; no ambient.
+    fn side_lit_scene() -> crate::integrator::RenderScene {
         use crate::bvh::{Bvh, FiberGeometry};
         use crate::camera::{Camera, Projection};
         use crate::dual_scattering::{DualScattering, TableResolution};
-        use crate::integrator::{render, Mode, RenderScene, RenderSettings, UniformAbsorption};
+        use crate::integrator::{RenderScene, UniformAbsorption};
         use crate::light::DirectionalLight;
-        // A few layers of wavy, tilted fibres along y under a grazing light from the side, so
-        // that many camera hits are shadowed and tangents vary.
         let mut rng = Rng::new(9, 0);
         let mut g = FiberGeometry::new();
         for _ in 0..120 {
@@ -365,7 +376,7 @@ mod tests {
             g.push_strand(&pts, &t, 0.04);
         }
         let res = TableResolution { n_theta: 9, n_sigma: 6, n_theta_d: 6, n_phi: 12, n_window: 4, n_theta_r: 24, ..Default::default() };
-        let scene = RenderScene {
+        RenderScene {
             bvh: Bvh::build(g),
             camera: Camera::look_at(DVec3::new(0.0, 0.0, 20.0), DVec3::ZERO, DVec3::Y, Projection::Orthographic { height: 3.0 }, 20, 20).unwrap(),
             lights: vec![DirectionalLight { direction: DVec3::new(0.8, 0.5, 0.4).normalize(), irradiance: [8.0, 6.0, 4.0] }],
@@ -373,7 +384,19 @@ mod tests {
             background: [0.03; 3],
             shading: DualScattering::with_resolution(Marschner::new(FiberParams::default()), res),
             absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.15, 0.12))),
-        };
+        }
+    }
+
+    /// The path tracer's first bounce is `single` mode exactly: with one bounce and no ambient
+    /// a path is the next-event estimate at the camera hit, E S(wi, wo) cos(theta_i) where the
+    /// light is unoccluded, which is what `single` computes (same camera samples for the same
+    /// seed, same shadow-ray origin and self-exclusion, same S). Any difference in how the two
+    /// modes treat the light, the hit point or the fibre's own tube shows here, and it would be
+    /// part of every dual-vs-path comparison (docs/render.md, "Session 4: dual vs path bias").
+    #[test]
+    fn one_bounce_without_ambient_is_single_mode() {
+        use crate::integrator::{render, Mode, RenderSettings};
+        let scene = side_lit_scene();
         // Per-sample shading: the single-mode image shades every camera hit with its own frame,
         // as the path tracer's first bounce does (the grouped shadings share a response).
         let base = RenderSettings { spp: 3, seed: 4, shading: crate::integrator::Shading::PerSample, ..RenderSettings::default() };
@@ -399,6 +422,42 @@ mod tests {
             }
         }
         assert!(hits > 300 && 3 * occluded > hits && 3 * occluded < 2 * hits, "{occluded} of {hits} hits occluded");
+    }
+
+    /// [`radiance_from`] given the first vertex's visibility from a bundle of a pixel's
+    /// next-event rays ([`crate::bvh::Bvh::count_crossings_bundle`] capped at 1) returns
+    /// exactly what [`radiance`] returns tracing that ray itself: the same paths, bit for bit.
+    #[test]
+    fn bundled_first_shadow_rays_give_the_same_paths() {
+        use crate::bvh::CountRay;
+        use crate::integrator::RenderSettings;
+        let scene = side_lit_scene();
+        let settings = RenderSettings { max_bounces: 8, rr_start: 2, ..RenderSettings::default() };
+        let l = scene.lights[0].direction;
+        let (mut paths, mut shadowed) = (0, 0);
+        let mut rng = Rng::new(3, 0);
+        for py in 0..20 {
+            for px in 0..20 {
+                let hits: Vec<_> = (0..4)
+                    .filter_map(|_| {
+                        let (o, d) = scene.camera.ray(px as f64 + rng.uniform(), py as f64 + rng.uniform());
+                        scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|h| (h, -d))
+                    })
+                    .collect();
+                let rays: Vec<_> = hits.iter().map(|(h, _)| CountRay { origin: h.point, exclude: Some(scene.bvh.self_exclusion(h.strand, h.segment, h.point, l)), cap: 1 }).collect();
+                let mut occ = vec![0usize; rays.len()];
+                scene.bvh.count_crossings_bundle(l, 0.0, f64::INFINITY, &rays, &mut occ);
+                for (k, (h, wo)) in hits.iter().enumerate() {
+                    let seed = (py * 20 + px) as u64 * 4 + k as u64;
+                    let a = radiance(&scene, &settings, h, *wo, &mut Rng::new(seed, 1));
+                    let b = radiance_from(&scene, &settings, h, *wo, &mut Rng::new(seed, 1), Some(&[occ[k] as f64]));
+                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "pixel ({px}, {py}) hit {k}");
+                    paths += 1;
+                    shadowed += occ[k];
+                }
+            }
+        }
+        assert!(paths > 1000 && 4 * shadowed > paths && 4 * shadowed < 3 * paths, "{shadowed} of {paths} first vertices shadowed");
     }
 
     #[test]
