@@ -246,6 +246,12 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
     }
     let t0 = Instant_now();
     let hits: Vec<_> = rays.iter().filter_map(|&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|h| (h, -d))).collect();
+    // The hits per pixel (the bundles of the light counts): hits[pixel_hits[p]..pixel_hits[p + 1]].
+    let mut pixel_hits = vec![0usize];
+    for px in rays.chunks(4) {
+        let n = px.iter().filter(|&&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).is_some()).count();
+        pixel_hits.push(pixel_hits.last().expect("one entry") + n);
+    }
     // On-CPU time of this thread (ns, /proc/thread-self/schedstat): unlike wall time it does
     // not count the time other jobs on the shared machine hold the core.
     fn on_cpu_ns() -> u64 {
@@ -356,15 +362,15 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  light count: {us:.2} us per hit");
-    // The same counts a pixel's hits at a time (4 a pixel: one count_crossings_bundle each),
+    // The same counts a pixel's hits at a time (one count_crossings_bundle each),
     // checked count for count against the per-ray ones, also capped at 1 (any-hit) and 3.
     let mut bundle_rays: Vec<_> = hits.iter().zip(&ex).map(|((h, _), e)| melanin_render::bvh::CountRay { origin: h.point, exclude: Some(*e), cap: usize::MAX }).collect();
     let mut got = vec![0usize; bundle_rays.len()];
     let mut differ = 0usize;
     for cap in [usize::MAX, 1, 3] {
         bundle_rays.iter_mut().for_each(|r| r.cap = cap);
-        for (r, o) in bundle_rays.chunks(4).zip(got.chunks_mut(4)) {
-            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, r, o);
+        for w in pixel_hits.windows(2) {
+            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &bundle_rays[w[0]..w[1]], &mut got[w[0]..w[1]]);
         }
         differ += got.iter().zip(&counts).filter(|(g, c)| **g != (**c).min(cap)).count();
     }
@@ -372,13 +378,13 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
     let us = best(&|| {
         let mut out = [0usize; 4];
         let t0 = Instant_now();
-        for r in bundle_rays.chunks(4) {
-            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, r, &mut out[..r.len()]);
+        for w in pixel_hits.windows(2) {
+            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &bundle_rays[w[0]..w[1]], &mut out[..w[1] - w[0]]);
             std::hint::black_box(&out);
         }
         per(t0, hits.len())
     });
-    println!("  light count, 4 hits a bundle: {us:.2} us per hit; {differ} of {} counts (exact, capped at 1, at 3) differ from the per-ray ones", 3 * hits.len());
+    println!("  light count, a pixel's hits a bundle (as the integrator): {us:.2} us per hit; {differ} of {} counts (exact, capped at 1, at 3) differ from the per-ray ones", 3 * hits.len());
     let occ = hits.iter().zip(&ex).filter(|((h, _), e)| scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(**e))).count();
     let us = best(&|| {
         let t0 = Instant_now();

@@ -694,7 +694,7 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         // each light in one bundle, as dual mode's counts (the occlusion is a count capped at
         // 1; the same visibility as one ray at a time).
         let nl = scene.lights.len();
-        let first_shadows = settings.mode == Mode::Path && std::env::var_os("NOBUNDLE").is_none();
+        let first_shadows = settings.mode == Mode::Path;
         if first_shadows {
             bundle_counts(scene, px, |_, _| 1, |n, _| n as f64);
         }
@@ -862,7 +862,7 @@ fn count_value(n: usize, cap: usize) -> f64 {
 /// so they are counted in one traversal ([`Bvh::count_crossings_bundle`], the same counts as
 /// one ray at a time). False (nothing computed) in the other modes.
 fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut PixelSamples) -> bool {
-    if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays || std::env::var_os("NOBUNDLE").is_some() {
+    if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
         return false;
     }
     bundle_counts(scene, px, |hit, wi| count_cap(scene, settings, hit, wi), count_value);
