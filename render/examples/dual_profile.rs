@@ -394,6 +394,19 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  any-hit (for comparison): {us:.2} us per hit, {:.3} occluded", occ as f64 / hits.len() as f64);
+    // The path tracer's first next-event rays as the integrator traces them: a pixel's hits a
+    // bundle, counts capped at 1.
+    bundle_rays.iter_mut().for_each(|r| r.cap = 1);
+    let us = best(&|| {
+        let mut out = [0usize; 4];
+        let t0 = Instant_now();
+        for w in pixel_hits.windows(2) {
+            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &bundle_rays[w[0]..w[1]], &mut out[..w[1] - w[0]]);
+            std::hint::black_box(&out);
+        }
+        per(t0, hits.len())
+    });
+    println!("  any-hit, a pixel's hits a bundle (path mode's first vertex): {us:.2} us per hit");
     let mut acc = 0.0;
     for ((h, wo), n) in hits.iter().zip(&counts) {
         let sigma = scene.absorption.sigma_a(h.strand, h.t);

@@ -974,7 +974,7 @@ impl Bvh {
     /// capsule where it touches its box, about 1e-16 relative), which the margins include.
     pub fn count_crossings_bundle(&self, dir: DVec3, tmin: f64, tmax: f64, rays: &[CountRay], out: &mut [usize]) {
         assert_eq!(rays.len(), out.len(), "count_crossings_bundle: one output per ray");
-        let usable = dir.is_finite() && dir.length_squared() > 0.0 && tmin.is_finite() && !(tmax < tmin);
+        let usable = dir.is_finite() && dir.length_squared() > 0.0 && tmin.is_finite() && tmax >= tmin;
         for (chunk, out) in rays.chunks(BUNDLE).zip(out.chunks_mut(BUNDLE)) {
             // The per-ray arrays sized for the chunk (a pixel's few rays).
             let done = usable
