@@ -462,9 +462,9 @@ pub enum Split {
     None,
     /// k pieces per capsule (k >= 1).
     Fixed(usize),
-    /// The k in 1..=max whose pieces' summed box area is least, a piece more only while it
-    /// saves at least the fraction `gain` of the area so far: an axis-aligned capsule keeps one
-    /// box (its pieces only add the overlaps at their ends), a diagonal one is cut.
+    /// The k in 1..=max whose pieces' summed box area is least, where a k counts only if its
+    /// area is below (1 - `gain`) times the best of fewer pieces: an axis-aligned capsule keeps
+    /// one box (its pieces only add the overlaps at their ends), a diagonal one is cut.
     MinArea { max: usize, gain: f64 },
 }
 
