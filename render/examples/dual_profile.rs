@@ -374,16 +374,20 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         }
         differ += got.iter().zip(&counts).filter(|(g, c)| **g != (**c).min(cap)).count();
     }
-    bundle_rays.iter_mut().for_each(|r| r.cap = usize::MAX);
-    let us = best(&|| {
-        let mut out = [0usize; 4];
-        let t0 = Instant_now();
-        for w in pixel_hits.windows(2) {
-            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &bundle_rays[w[0]..w[1]], &mut out[..w[1] - w[0]]);
-            std::hint::black_box(&out);
-        }
-        per(t0, hits.len())
-    });
+    // us per hit of the bundles, every ray capped at `cap`.
+    let time_bundles = |cap: usize| {
+        let rays: Vec<_> = bundle_rays.iter().map(|r| melanin_render::bvh::CountRay { cap, ..*r }).collect();
+        best(&|| {
+            let mut out = [0usize; 4];
+            let t0 = Instant_now();
+            for w in pixel_hits.windows(2) {
+                scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &rays[w[0]..w[1]], &mut out[..w[1] - w[0]]);
+                std::hint::black_box(&out);
+            }
+            per(t0, hits.len())
+        })
+    };
+    let us = time_bundles(usize::MAX);
     println!("  light count, a pixel's hits a bundle (as the integrator): {us:.2} us per hit; {differ} of {} counts (exact, capped at 1, at 3) differ from the per-ray ones", 3 * hits.len());
     let occ = hits.iter().zip(&ex).filter(|((h, _), e)| scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(**e))).count();
     let us = best(&|| {
@@ -396,16 +400,7 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
     println!("  any-hit (for comparison): {us:.2} us per hit, {:.3} occluded", occ as f64 / hits.len() as f64);
     // The path tracer's first next-event rays as the integrator traces them: a pixel's hits a
     // bundle, counts capped at 1.
-    bundle_rays.iter_mut().for_each(|r| r.cap = 1);
-    let us = best(&|| {
-        let mut out = [0usize; 4];
-        let t0 = Instant_now();
-        for w in pixel_hits.windows(2) {
-            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &bundle_rays[w[0]..w[1]], &mut out[..w[1] - w[0]]);
-            std::hint::black_box(&out);
-        }
-        per(t0, hits.len())
-    });
+    let us = time_bundles(1);
     println!("  any-hit, a pixel's hits a bundle (path mode's first vertex): {us:.2} us per hit");
     let mut acc = 0.0;
     for ((h, wo), n) in hits.iter().zip(&counts) {

@@ -397,8 +397,7 @@ struct LineBoxes {
 
 impl LineBoxes {
     fn new(nodes: &[Node], dir: DVec3) -> LineBoxes {
-        let scale = nodes.first().map_or(0.0, |n| n.bounds.lo.abs().max(n.bounds.hi.abs()).max_element());
-        let mut p = LineBoxes { dir, margin: 1e-6 * scale + 1e-300, nodes: Vec::new() };
+        let mut p = LineBoxes { dir, margin: rounding_margin(nodes), nodes: Vec::new() };
         p.nodes = nodes.iter().map(|n| p.prepare(&n.bounds)).collect();
         p
     }
@@ -417,6 +416,13 @@ impl LineBoxes {
     }
 }
 
+/// The bundles' rounding allowance for boxes: 1e-6 of the largest coordinate of the hierarchy
+/// (its root, `nodes[0]`; see [`Projected`]).
+fn rounding_margin(nodes: &[Node]) -> f64 {
+    let scale = nodes.first().map_or(0.0, |n| n.bounds.lo.abs().max(n.bounds.hi.abs()).max_element());
+    1e-6 * scale + 1e-300
+}
+
 /// Directions whose projected node boxes [`Bvh`] keeps (each 48 bytes a node).
 const PROJECTIONS: usize = 4;
 
@@ -432,8 +438,7 @@ impl Projected {
         };
         let e1 = dir.cross(axis).normalize();
         let e2 = dir.cross(e1).normalize();
-        let scale = nodes.first().map_or(0.0, |n| n.bounds.lo.abs().max(n.bounds.hi.abs()).max_element());
-        let mut p = Projected { dir, e1, e2, margin: 1e-6 * scale + 1e-300, nodes: Vec::new() };
+        let mut p = Projected { dir, e1, e2, margin: rounding_margin(nodes), nodes: Vec::new() };
         p.nodes = nodes.iter().map(|n| p.project(&n.bounds)).collect();
         p
     }
