@@ -741,8 +741,16 @@ impl Bvh {
         let m_uv = proj.margin + m_o;
         let m_depth = proj.margin * d_len;
         // Which of the rays in `mask` may meet node `ni`'s box, and its nearest depth.
+        // The bundle's hull across d: a box outside it is rejected for every ray at once.
+        let (mut hu, mut hv) = ((f64::INFINITY, f64::NEG_INFINITY), (f64::INFINITY, f64::NEG_INFINITY));
+        for i in 0..n {
+            (hu, hv) = ((hu.0.min(u[i].0), hu.1.max(u[i].1)), (hv.0.min(v[i].0), hv.1.max(v[i].1)));
+        }
         let test = |ni: u32, mask: u64, lim: &[f64; N]| -> (u64, f64) {
             let b = if proj.nodes.is_empty() { proj.project(&self.nodes[ni as usize].bounds) } else { proj.nodes[ni as usize] };
+            if !(b[0] <= hu.1 && b[1] >= hu.0 && b[2] <= hv.1 && b[3] >= hv.0) {
+                return (0, b[4]);
+            }
             let mut hit = 0u64;
             let mut bits = mask;
             while bits != 0 {
