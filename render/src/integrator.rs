@@ -656,8 +656,12 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         let terms = match settings.shading {
             Shading::PerFibreAmbient => {
                 // The lights per sample (their shadow edges), in sample order.
-                for (hit, wo) in px.samples.iter().flatten() {
-                    let l = shade_hit(scene, settings, prep, hit, *wo, Terms::LIGHTS);
+                let bundled = light_counts_bundled(scene, settings, px);
+                let nl = scene.lights.len();
+                for (i, s) in px.samples.iter().enumerate() {
+                    let Some((hit, wo)) = s else { continue };
+                    let counts = bundled.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
+                    let l = shade_hit(scene, settings, prep, hit, *wo, Terms::LIGHTS, counts);
                     for c in 0..3 {
                         sum[c] += l[c];
                     }
@@ -675,7 +679,7 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         };
         for g in &px.groups {
             let (hit, wo) = px.samples[g.rep].as_ref().expect("a group's representative is a hit");
-            let l = shade_hit(scene, settings, prep, hit, *wo, terms);
+            let l = shade_hit(scene, settings, prep, hit, *wo, terms, None);
             let w = g.weight as f64;
             for c in 0..3 {
                 sum[c] += w * l[c];
@@ -693,18 +697,25 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         // Path mode: the next-event rays of the paths' first vertices (the camera hits) toward
         // each light in one bundle, as dual mode's counts (the occlusion is a count capped at
         // 1; the same visibility as one ray at a time).
+        // Dual and single mode: the lights' counts of the pixel's hits likewise.
         let nl = scene.lights.len();
         let first_shadows = settings.mode == Mode::Path;
-        if first_shadows {
+        let bundled = if first_shadows {
             bundle_counts(scene, px, |_, _| 1, |n, _| n as f64);
-        }
+            false
+        } else {
+            light_counts_bundled(scene, settings, px)
+        };
         for (i, s) in px.samples.iter().enumerate() {
             let l = match s {
                 None => scene.background,
                 Some((hit, wo)) => {
                     shadings += 1;
                     match settings.mode {
-                        Mode::Dual | Mode::Single => shade_hit(scene, settings, prep, hit, *wo, Terms::ALL),
+                        Mode::Dual | Mode::Single => {
+                            let counts = bundled.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
+                            shade_hit(scene, settings, prep, hit, *wo, Terms::ALL, counts)
+                        }
                         Mode::Path => {
                             let occluded = first_shadows.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
                             crate::path_tracer::radiance_from(scene, settings, hit, *wo, &mut rng, occluded)
@@ -785,12 +796,14 @@ impl Terms {
     const AMBIENT: Terms = Terms { lights: false, ambient: true };
 }
 
-/// Radiance toward wo from a fibre hit, `dual` or `single` mode (the terms asked for).
-fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, wo: DVec3, terms: Terms) -> [f64; 3] {
+/// Radiance toward wo from a fibre hit, `dual` or `single` mode (the terms asked for);
+/// `counts`: the hit's [`light_count`] per light when already known (from
+/// [`light_counts_bundled`]), else they are counted here.
+fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, wo: DVec3, terms: Terms, counts: Option<&[f64]>) -> [f64; 3] {
     let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
     let mut l = [0.0; 3];
     for li in (0..scene.lights.len()).filter(|_| terms.lights) {
-        let n = light_count(scene, settings, prep, hit, li);
+        let n = counts.map_or_else(|| light_count(scene, settings, prep, hit, li), |c| c[li]);
         let f = light_response(scene, settings, li, wo, hit.tangent, sigma, n);
         for c in 0..3 {
             l[c] += scene.lights[li].irradiance[c] * f[c];
@@ -857,15 +870,17 @@ fn count_value(n: usize, cap: usize) -> f64 {
 }
 
 /// [`light_count`] for every hit of `px.samples` and every light, into `px.sample_counts`
-/// (row of lights per sample; misses' rows unused), in `dual` mode with [`FibreCount::Rays`]:
-/// a pixel's shadow rays toward one directional light are parallel and start close together,
-/// so they are counted in one traversal ([`Bvh::count_crossings_bundle`], the same counts as
-/// one ray at a time). False (nothing computed) in the other modes.
+/// (row of lights per sample; misses' rows unused), in `dual` mode with [`FibreCount::Rays`]
+/// and in `single` mode (a count capped at 1: shadowed or not): a pixel's shadow rays toward
+/// one directional light are parallel and start close together, so they are counted in one
+/// traversal ([`Bvh::count_crossings_bundle`], the same counts as one ray at a time). False
+/// (nothing computed) otherwise.
 fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut PixelSamples) -> bool {
-    if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
-        return false;
+    match (settings.mode, settings.fibre_count) {
+        (Mode::Single, _) => bundle_counts(scene, px, |_, _| 1, |n, _| if n > 0 { f64::INFINITY } else { 0.0 }),
+        (Mode::Dual, FibreCount::Rays) => bundle_counts(scene, px, |hit, wi| count_cap(scene, settings, hit, wi), count_value),
+        _ => return false,
     }
-    bundle_counts(scene, px, |hit, wi| count_cap(scene, settings, hit, wi), count_value);
     true
 }
 
@@ -1471,6 +1486,42 @@ mod tests {
             shading: DualScattering::with_resolution(Marschner::new(Default::default()), res),
             absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.15, 0.1))),
         }
+    }
+
+    /// A pixel's light counts from one bundle per light ([`light_counts_bundled`], as every
+    /// dual shading with ray counts and single mode use them) are [`light_count`]'s, bit for
+    /// bit: exact counts, capped counts (count_bound > 0) and single mode's shadowed-or-not,
+    /// under a front light and a back light through the hair.
+    #[test]
+    fn bundled_light_counts_equal_light_count() {
+        let scene = grouping_scene(24, 0.0);
+        let prep = Prepared { ambient: None, lights: None };
+        let mut px = PixelSamples::default();
+        let (mut checked, mut counted, mut infinite) = (0, 0, 0);
+        for (mode, count_bound) in [(Mode::Dual, 0.0), (Mode::Dual, 0.05), (Mode::Single, 0.0)] {
+            let settings = RenderSettings { mode, spp: 6, count_bound, ..RenderSettings::default() };
+            for y in 0..24 {
+                for x in 0..24 {
+                    trace_pixel(&scene, &settings, x, y, &mut px);
+                    assert!(light_counts_bundled(&scene, &settings, &mut px));
+                    for (i, s) in px.samples.iter().enumerate() {
+                        let Some((hit, _)) = s else { continue };
+                        for li in 0..scene.lights.len() {
+                            let want = light_count(&scene, &settings, &prep, hit, li);
+                            let got = px.sample_counts[i * scene.lights.len() + li];
+                            assert_eq!(got.to_bits(), want.to_bits(), "{mode:?} bound {count_bound} pixel ({x}, {y}) sample {i} light {li}: {got} vs {want}");
+                            checked += 1;
+                            counted += (want > 0.0 && want.is_finite()) as usize;
+                            infinite += want.is_infinite() as usize;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 3000 && counted > 300 && infinite > 100, "{checked} counts, {counted} finite above 0, {infinite} infinite: not a test of all");
+        // Grid counts are not bundled.
+        let grid = RenderSettings { fibre_count: FibreCount::Grid, ..RenderSettings::default() };
+        assert!(!light_counts_bundled(&scene, &grid, &mut px));
     }
 
     #[test]
