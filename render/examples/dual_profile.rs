@@ -72,7 +72,9 @@ fn main() {
         r.pheomelanin = melanin_render::strand_melanin::Curve::Constant(0.12);
     }
     let ov = Overrides { width: Some(size), height: Some(size), ..Overrides::default() };
+    let (c0, t0) = (cpu_seconds_fine(), Instant::now());
     let (mut scene, mut base, _) = sf.build(&ov).expect("build");
+    println!("scene build (BVH included): {:.3} s CPU, {:.3} s wall", cpu_seconds_fine() - c0, t0.elapsed().as_secs_f64());
     if let Some(v) = voxels {
         base.grid_voxels = v;
     }
@@ -166,7 +168,51 @@ fn main() {
         image_check(&scene, &st, arg("--image-dump"), arg("--image-compare"));
     }
     if args.iter().any(|a| a == "--components") {
-        components(&scene);
+        if !args.iter().any(|a| a == "--no-components") {
+            components(&scene);
+        }
+        // `--split none,2,3,4,area`: the hierarchy rebuilt with each reference splitting
+        // (Split::None, Fixed(k), the default MinArea; area<max>:<gain> for others), one after
+        // the other in this process: its build time, whole renders (dual at --spp, path at
+        // --path-spp) with a hash of the images' bits (equal hashes: bit-identical images),
+        // then the components (unless --no-components).
+        if let Some(list) = arg("--split") {
+            for rule in list.split(',') {
+                let split = match rule {
+                    "none" => melanin_render::bvh::Split::None,
+                    "area" => melanin_render::bvh::Split::default(),
+                    k if k.starts_with("area") => {
+                        let (m, g) = k[4..].split_once(':').expect("area<max>:<gain>");
+                        melanin_render::bvh::Split::MinArea { max: m.parse().expect("max"), gain: g.parse().expect("gain") }
+                    }
+                    k => melanin_render::bvh::Split::Fixed(k.parse().expect("--split: none, area or a piece count")),
+                };
+                let geom = scene.bvh.geometry().clone();
+                let (c0, t0) = (cpu_seconds_fine(), Instant::now());
+                scene.bvh = melanin_render::bvh::Bvh::build_with(geom, split);
+                println!("== split {split:?}: build {:.3} s CPU, {:.3} s wall", cpu_seconds_fine() - c0, t0.elapsed().as_secs_f64());
+                for (mode, s) in [(Mode::Dual, spp), (Mode::Path, path_spp)] {
+                    if s == 0 {
+                        continue;
+                    }
+                    let rs = RenderSettings { mode, spp: s, ..base.clone() };
+                    // Best of --repeat renders (1 by default).
+                    let repeat: usize = arg("--repeat").map_or(1, |v| v.parse().expect("--repeat"));
+                    let (mut cpu, mut wall, mut out) = (f64::INFINITY, f64::INFINITY, None);
+                    for _ in 0..repeat.max(1) {
+                        let (c0, t0) = (cpu_seconds_fine(), Instant::now());
+                        out = Some(render(&scene, &rs, &|_, _| {}).expect("render"));
+                        (cpu, wall) = (cpu.min(cpu_seconds_fine() - c0), wall.min(t0.elapsed().as_secs_f64()));
+                    }
+                    let out = out.expect("one render");
+                    let hash = out.image.pixels.iter().flatten().fold(0xcbf29ce484222325u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x100000001b3));
+                    println!("  {} {s} spp render: {cpu:.3} s CPU, {wall:.3} s wall, {:.3} us CPU a hair sample; image hash {hash:016x}", mode.name(), cpu * 1e6 / out.stats.hair_samples as f64);
+                }
+                if !args.iter().any(|a| a == "--no-components") {
+                    components(&scene);
+                }
+            }
+        }
         return;
     }
     for s in [1, spp] {
@@ -182,7 +228,10 @@ fn main() {
             out.stats.hair_samples
         );
     }
-    components(&scene);
+    // `--render-only`: the whole renders without the components (timing runs).
+    if !args.iter().any(|a| a == "--render-only") {
+        components(&scene);
+    }
     if path_spp > 0 {
         let st = RenderSettings { mode: Mode::Path, spp: path_spp, ..base.clone() };
         let (c0, t0) = (cpu_seconds(), Instant::now());
@@ -213,6 +262,12 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
     }
     let t0 = Instant_now();
     let hits: Vec<_> = rays.iter().filter_map(|&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|h| (h, -d))).collect();
+    // The hits per pixel (the bundles of the light counts): hits[pixel_hits[p]..pixel_hits[p + 1]].
+    let mut pixel_hits = vec![0usize];
+    for px in rays.chunks(4) {
+        let n = px.iter().filter(|&&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).is_some()).count();
+        pixel_hits.push(pixel_hits.last().expect("one entry") + n);
+    }
     // On-CPU time of this thread (ns, /proc/thread-self/schedstat): unlike wall time it does
     // not count the time other jobs on the shared machine hold the core.
     fn on_cpu_ns() -> u64 {
@@ -240,6 +295,49 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
     println!("components over {} camera rays, {} hits (one thread):", rays.len(), hits.len());
     let _ = t0;
     println!("  camera ray: {cam_us:.2} us per ray");
+    // The same rays a pixel at a time (one traversal per pixel's bundle, as trace_pixel), and
+    // at --spp rays a pixel when that is not 4 (the jitter of this section, not the image's
+    // Sobol points); each checked hit for hit against the per-ray pass.
+    let spp = std::env::args().skip_while(|a| a != "--spp").nth(1).and_then(|v| v.parse::<usize>().ok()).unwrap_or(4).clamp(1, 1024);
+    let mut sets = vec![(4usize, rays.clone())];
+    if spp != 4 {
+        let mut rng = melanin_render::sampling::Rng::new(7, 1);
+        let mut r = Vec::with_capacity(rays.len() / 4 * spp);
+        for y in 0..cam.height {
+            for x in 0..cam.width {
+                for _ in 0..spp {
+                    r.push(cam.ray(x as f64 + rng.uniform(), y as f64 + rng.uniform()));
+                }
+            }
+        }
+        sets.push((spp, r));
+    }
+    for (k, set) in &sets {
+        let per_ray: Vec<_> = set.iter().map(|&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None)).collect();
+        let mut differ = 0usize;
+        for (px, want) in set.chunks(*k).zip(per_ray.chunks(*k)) {
+            scene.bvh.intersect_bundle(px, |i, h| differ += (h != want[i]) as usize);
+        }
+        if *k != 4 {
+            let us = best(&|| {
+                let t0 = Instant_now();
+                let n = set.iter().filter(|&&(o, d)| scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).is_some()).count();
+                std::hint::black_box(n);
+                per(t0, set.len())
+            });
+            println!("  camera ray at {k} a pixel: {us:.2} us per ray");
+        }
+        let us = best(&|| {
+            let t0 = Instant_now();
+            let mut n = 0usize;
+            for px in set.chunks(*k) {
+                scene.bvh.intersect_bundle(px, |_, h| n += h.is_some() as usize);
+            }
+            std::hint::black_box(n);
+            per(t0, set.len())
+        });
+        println!("  camera rays per pixel ({k} a pixel, one intersect_bundle each): {us:.2} us per ray; {differ} of {} differ from the per-ray hits ({} nodes: {:.1} MB of projected boxes)", set.len(), scene.bvh.node_count(), scene.bvh.node_count() as f64 * 40e-6);
+    }
     let ex: Vec<_> = hits.iter().map(|(h, _)| scene.bvh.self_exclusion(h.strand, h.segment, h.point, light)).collect();
     let us = best(&|| {
         let t0 = Instant_now();
@@ -249,6 +347,28 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  self-exclusion: {us:.2} us per hit");
+    // The traversal's work per query (box tests, references tested, distinct capsules), and
+    // the hierarchy's size.
+    let (refs, caps) = scene.bvh.reference_count();
+    println!("  hierarchy: {caps} capsules, {refs} references ({:.2} a capsule), {} nodes, {:.1} MB of nodes and references", refs as f64 / caps as f64, scene.bvh.node_count(), scene.bvh.memory_bytes() as f64 * 1e-6);
+    let mut w = [0u64; 3];
+    let mut dist_sum = 0.0;
+    for &(o, d) in &rays {
+        let (q, t) = scene.bvh.query_work(o, d, None, false);
+        (0..3).for_each(|k| w[k] += q[k]);
+        dist_sum += if t.is_finite() { t } else { 0.0 };
+    }
+    let n = rays.len() as f64;
+    println!("  camera ray work: {:.1} box tests, {:.1} capsule tests ({:.1} distinct) a ray (distance checksum {dist_sum:.9})", w[0] as f64 / n, w[1] as f64 / n, w[2] as f64 / n);
+    let mut w = [0u64; 3];
+    let mut count_sum = 0.0;
+    for ((h, _), e) in hits.iter().zip(&ex) {
+        let (q, c) = scene.bvh.query_work(h.point, light, Some(*e), true);
+        (0..3).for_each(|k| w[k] += q[k]);
+        count_sum += c;
+    }
+    let n = hits.len() as f64;
+    println!("  light count work: {:.1} box tests, {:.1} capsule tests ({:.1} distinct) a hit (count checksum {count_sum})", w[0] as f64 / n, w[1] as f64 / n, w[2] as f64 / n);
     let counts: Vec<usize> = hits.iter().zip(&ex).map(|((h, _), e)| scene.bvh.count_crossings(h.point, light, 0.0, f64::INFINITY, Some(*e))).collect();
     let us = best(&|| {
         let t0 = Instant_now();
@@ -258,6 +378,33 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  light count: {us:.2} us per hit");
+    // The same counts a pixel's hits at a time (one count_crossings_bundle each),
+    // checked count for count against the per-ray ones, also capped at 1 (any-hit) and 3.
+    let mut bundle_rays: Vec<_> = hits.iter().zip(&ex).map(|((h, _), e)| melanin_render::bvh::CountRay { origin: h.point, exclude: Some(*e), cap: usize::MAX }).collect();
+    let mut got = vec![0usize; bundle_rays.len()];
+    let mut differ = 0usize;
+    for cap in [usize::MAX, 1, 3] {
+        bundle_rays.iter_mut().for_each(|r| r.cap = cap);
+        for w in pixel_hits.windows(2) {
+            scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &bundle_rays[w[0]..w[1]], &mut got[w[0]..w[1]]);
+        }
+        differ += got.iter().zip(&counts).filter(|(g, c)| **g != (**c).min(cap)).count();
+    }
+    // us per hit of the bundles, every ray capped at `cap`.
+    let time_bundles = |cap: usize| {
+        let rays: Vec<_> = bundle_rays.iter().map(|r| melanin_render::bvh::CountRay { cap, ..*r }).collect();
+        best(&|| {
+            let mut out = [0usize; 4];
+            let t0 = Instant_now();
+            for w in pixel_hits.windows(2) {
+                scene.bvh.count_crossings_bundle(light, 0.0, f64::INFINITY, &rays[w[0]..w[1]], &mut out[..w[1] - w[0]]);
+                std::hint::black_box(&out);
+            }
+            per(t0, hits.len())
+        })
+    };
+    let us = time_bundles(usize::MAX);
+    println!("  light count, a pixel's hits a bundle (as the integrator): {us:.2} us per hit; {differ} of {} counts (exact, capped at 1, at 3) differ from the per-ray ones", 3 * hits.len());
     let occ = hits.iter().zip(&ex).filter(|((h, _), e)| scene.bvh.occluded(h.point, light, 0.0, f64::INFINITY, Some(**e))).count();
     let us = best(&|| {
         let t0 = Instant_now();
@@ -267,6 +414,10 @@ fn components(scene: &melanin_render::integrator::RenderScene) {
         per(t0, hits.len())
     });
     println!("  any-hit (for comparison): {us:.2} us per hit, {:.3} occluded", occ as f64 / hits.len() as f64);
+    // The path tracer's first next-event rays as the integrator traces them: a pixel's hits a
+    // bundle, counts capped at 1.
+    let us = time_bundles(1);
+    println!("  any-hit, a pixel's hits a bundle (path mode's first vertex): {us:.2} us per hit");
     let mut acc = 0.0;
     for ((h, wo), n) in hits.iter().zip(&counts) {
         let sigma = scene.absorption.sigma_a(h.strand, h.t);

@@ -52,7 +52,7 @@
 //!
 //! `dual` adds the local multiple backscatter d_b f_back (energy 4 A_b over the sphere) with
 //! its own longitudinal weights; `single` keeps only the unscattered light (hard occlusion).
-use crate::bvh::{Bvh, Hit};
+use crate::bvh::{Bvh, CountRay, Hit};
 use crate::camera::Camera;
 use crate::density::{DensityGrids, FibreMoments, GridLayout};
 use crate::image_io::Image;
@@ -509,6 +509,8 @@ struct PixelResult {
 #[derive(Default)]
 pub(crate) struct PixelSamples {
     pub samples: Vec<Option<(Hit, DVec3)>>,
+    /// The camera rays (origin, direction) of `samples`, in sample order.
+    rays: Vec<(DVec3, DVec3)>,
     pub groups: Vec<HitGroup>,
     /// Per sample, the index of its group in `groups` (u32::MAX for a miss).
     member: Vec<u32>,
@@ -522,6 +524,11 @@ pub(crate) struct PixelSamples {
     responses: Vec<(u32, [f64; 3])>,
     cached_counts: Vec<f64>,
     counts: Vec<f64>,
+    /// [`light_counts_bundled`]: the shadow rays of the hits toward one light, their counts,
+    /// and per sample its counts toward every light (one row of lights per sample).
+    count_rays: Vec<CountRay>,
+    count_out: Vec<usize>,
+    sample_counts: Vec<f64>,
 }
 
 /// Hits shaded together: the representative sample (an index into
@@ -539,11 +546,16 @@ pub(crate) fn trace_pixel(scene: &RenderScene, settings: &RenderSettings, x: u32
     // it).
     let pixel_rng = Rng::new(settings.seed, y as u64 * scene.camera.width as u64 + x as u64);
     px.samples.clear();
-    for s in 0..settings.spp {
+    // The rays traced together (one traversal per bundle for an orthographic camera's
+    // parallel rays): the same hits as one `intersect` per ray. In the pixel scratch, so a
+    // pixel does not initialise a buffer for the largest bundle.
+    px.rays.clear();
+    px.rays.extend((0..settings.spp).map(|s| {
         let (dx, dy) = pixel_sample(s, &pixel_rng);
-        let (o, d) = scene.camera.ray(x as f64 + dx, y as f64 + dy);
-        px.samples.push(scene.bvh.intersect(o, d, 0.0, f64::INFINITY, None).map(|hit| (hit, -d)));
-    }
+        scene.camera.ray(x as f64 + dx, y as f64 + dy)
+    }));
+    let (rays, samples) = (&px.rays, &mut px.samples);
+    scene.bvh.intersect_bundle(rays, |i, hit| samples.push(hit.map(|hit| (hit, -rays[i].1))));
 }
 
 /// Groups the hits of `px.samples` into `px.groups` for shading (the integrator's and the
@@ -644,8 +656,12 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         let terms = match settings.shading {
             Shading::PerFibreAmbient => {
                 // The lights per sample (their shadow edges), in sample order.
-                for (hit, wo) in px.samples.iter().flatten() {
-                    let l = shade_hit(scene, settings, prep, hit, *wo, Terms::LIGHTS);
+                let bundled = light_counts_bundled(scene, settings, px);
+                let nl = scene.lights.len();
+                for (i, s) in px.samples.iter().enumerate() {
+                    let Some((hit, wo)) = s else { continue };
+                    let counts = bundled.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
+                    let l = shade_hit(scene, settings, prep, hit, *wo, Terms::LIGHTS, counts);
                     for c in 0..3 {
                         sum[c] += l[c];
                     }
@@ -663,7 +679,7 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         };
         for g in &px.groups {
             let (hit, wo) = px.samples[g.rep].as_ref().expect("a group's representative is a hit");
-            let l = shade_hit(scene, settings, prep, hit, *wo, terms);
+            let l = shade_hit(scene, settings, prep, hit, *wo, terms, None);
             let w = g.weight as f64;
             for c in 0..3 {
                 sum[c] += w * l[c];
@@ -678,14 +694,32 @@ fn render_pixel(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared,
         }
     } else {
         // Per sample, summed in sample order (the path tracer's draws follow the hits).
-        for s in &px.samples {
+        // Path mode: the next-event rays of the paths' first vertices (the camera hits) toward
+        // each light in one bundle, as dual mode's counts (the occlusion is a count capped at
+        // 1; the same visibility as one ray at a time).
+        // Dual and single mode: the lights' counts of the pixel's hits likewise.
+        let nl = scene.lights.len();
+        let first_shadows = settings.mode == Mode::Path;
+        let bundled = if first_shadows {
+            bundle_counts(scene, px, |_, _| 1, |n, _| n as f64);
+            false
+        } else {
+            light_counts_bundled(scene, settings, px)
+        };
+        for (i, s) in px.samples.iter().enumerate() {
             let l = match s {
                 None => scene.background,
                 Some((hit, wo)) => {
                     shadings += 1;
                     match settings.mode {
-                        Mode::Dual | Mode::Single => shade_hit(scene, settings, prep, hit, *wo, Terms::ALL),
-                        Mode::Path => crate::path_tracer::radiance(scene, settings, hit, *wo, &mut rng),
+                        Mode::Dual | Mode::Single => {
+                            let counts = bundled.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
+                            shade_hit(scene, settings, prep, hit, *wo, Terms::ALL, counts)
+                        }
+                        Mode::Path => {
+                            let occluded = first_shadows.then(|| &px.sample_counts[i * nl..(i + 1) * nl]);
+                            crate::path_tracer::radiance_from(scene, settings, hit, *wo, &mut rng, occluded)
+                        }
                     }
                 }
             };
@@ -715,12 +749,13 @@ fn shade_lights_by_counts(scene: &RenderScene, settings: &RenderSettings, prep: 
     }
     px.responses.clear();
     px.cached_counts.clear();
+    let bundled = light_counts_bundled(scene, settings, px);
     for i in 0..px.samples.len() {
         let Some((hit, _)) = &px.samples[i] else { continue };
         let g = px.member[i];
         px.counts.clear();
         for li in 0..nl {
-            px.counts.push(light_count(scene, settings, prep, hit, li));
+            px.counts.push(if bundled { px.sample_counts[i * nl + li] } else { light_count(scene, settings, prep, hit, li) });
         }
         let found = px.responses.iter().enumerate().find(|(k, r)| r.0 == g && px.cached_counts[k * nl..(k + 1) * nl] == px.counts[..]).map(|(_, r)| r.1);
         let l = match found {
@@ -761,12 +796,14 @@ impl Terms {
     const AMBIENT: Terms = Terms { lights: false, ambient: true };
 }
 
-/// Radiance toward wo from a fibre hit, `dual` or `single` mode (the terms asked for).
-fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, wo: DVec3, terms: Terms) -> [f64; 3] {
+/// Radiance toward wo from a fibre hit, `dual` or `single` mode (the terms asked for);
+/// `counts`: the hit's [`light_count`] per light when already known (from
+/// [`light_counts_bundled`]), else they are counted here.
+fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, wo: DVec3, terms: Terms, counts: Option<&[f64]>) -> [f64; 3] {
     let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
     let mut l = [0.0; 3];
     for li in (0..scene.lights.len()).filter(|_| terms.lights) {
-        let n = light_count(scene, settings, prep, hit, li);
+        let n = counts.map_or_else(|| light_count(scene, settings, prep, hit, li), |c| c[li]);
         let f = light_response(scene, settings, li, wo, hit.tangent, sigma, n);
         for c in 0..3 {
             l[c] += scene.lights[li].irradiance[c] * f[c];
@@ -787,7 +824,7 @@ fn shade_hit(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hi
 fn light_count(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, hit: &Hit, li: usize) -> f64 {
     // Light queries start at the surface point the camera ray entered (not the axis, which in
     // interpenetrating hair often lies inside another strand).
-    let (x, u) = (hit.point, hit.tangent);
+    let x = hit.point;
     let wi = scene.lights[li].direction;
     let ex = scene.bvh.self_exclusion(hit.strand, hit.segment, x, wi);
     if settings.mode == Mode::Single {
@@ -795,20 +832,8 @@ fn light_count(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, 
     }
     match settings.fibre_count {
         FibreCount::Rays => {
-            let cap = if settings.count_bound > 0.0 || scene.shading.d_f == 0.0 {
-                let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
-                scene.shading.count_cap(wi.dot(u).clamp(-1.0, 1.0).asin(), sigma, settings.count_bound)
-            } else {
-                usize::MAX
-            };
-            let n = scene.bvh.count_crossings_capped(x, wi, 0.0, f64::INFINITY, Some(ex), cap);
-            // At the cap the light through the fibres is dropped (n = infinity: T_f = 0): it is
-            // at most the bound (or, with d_f = 0, weightless).
-            if cap != usize::MAX && n >= cap {
-                f64::INFINITY
-            } else {
-                n as f64
-            }
+            let cap = count_cap(scene, settings, hit, wi);
+            count_value(scene.bvh.count_crossings_capped(x, wi, 0.0, f64::INFINITY, Some(ex), cap), cap)
         }
         FibreCount::Grid => {
             // The grid's mean can be fractional and a little off at the surface; an exact
@@ -818,6 +843,71 @@ fn light_count(scene: &RenderScene, settings: &RenderSettings, prep: &Prepared, 
                 prep.lights.as_ref().map_or(1.0, |g| g.crossings_toward(x, li)).max(1.0)
             } else {
                 0.0
+            }
+        }
+    }
+}
+
+/// The most fibres [`light_count`] counts toward direction `wi` from `hit` in `dual` mode
+/// with [`FibreCount::Rays`] (usize::MAX: no cap; see [`RenderSettings::count_bound`]).
+fn count_cap(scene: &RenderScene, settings: &RenderSettings, hit: &Hit, wi: DVec3) -> usize {
+    if settings.count_bound > 0.0 || scene.shading.d_f == 0.0 {
+        let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
+        scene.shading.count_cap(wi.dot(hit.tangent).clamp(-1.0, 1.0).asin(), sigma, settings.count_bound)
+    } else {
+        usize::MAX
+    }
+}
+
+/// The n of a capped count `n` (at most `cap`): at the cap the light through the fibres is
+/// dropped (n = infinity: T_f = 0): it is at most the bound (or, with d_f = 0, weightless).
+fn count_value(n: usize, cap: usize) -> f64 {
+    if cap != usize::MAX && n >= cap {
+        f64::INFINITY
+    } else {
+        n as f64
+    }
+}
+
+/// [`light_count`] for every hit of `px.samples` and every light, into `px.sample_counts`
+/// (row of lights per sample; misses' rows unused), in `dual` mode with [`FibreCount::Rays`]
+/// and in `single` mode (a count capped at 1: shadowed or not): a pixel's shadow rays toward
+/// one directional light are parallel and start close together, so they are counted in one
+/// traversal ([`Bvh::count_crossings_bundle`], the same counts as one ray at a time). False
+/// (nothing computed) otherwise.
+fn light_counts_bundled(scene: &RenderScene, settings: &RenderSettings, px: &mut PixelSamples) -> bool {
+    match (settings.mode, settings.fibre_count) {
+        (Mode::Single, _) => bundle_counts(scene, px, |_, _| 1, |n, _| if n > 0 { f64::INFINITY } else { 0.0 }),
+        (Mode::Dual, FibreCount::Rays) => bundle_counts(scene, px, |hit, wi| count_cap(scene, settings, hit, wi), count_value),
+        _ => return false,
+    }
+    true
+}
+
+/// Per hit of `px.samples` and light, `value(count, cap)` of its capped fibre count (cap
+/// `cap(hit, wi)`) from the hit's entry point toward the light, its own fibre excluded (as
+/// [`light_count`] and the path tracer's next-event rays), into `px.sample_counts` (a row of
+/// lights per sample; misses' rows unused): one [`Bvh::count_crossings_bundle`] per light.
+fn bundle_counts(scene: &RenderScene, px: &mut PixelSamples, cap: impl Fn(&Hit, DVec3) -> usize, value: impl Fn(usize, usize) -> f64) {
+    let nl = scene.lights.len();
+    px.sample_counts.clear();
+    px.sample_counts.resize(px.samples.len() * nl, 0.0);
+    for (li, light) in scene.lights.iter().enumerate() {
+        let wi = light.direction;
+        px.count_rays.clear();
+        for (hit, _) in px.samples.iter().flatten() {
+            // As light_count: from the surface point the camera ray entered.
+            let exclude = Some(scene.bvh.self_exclusion(hit.strand, hit.segment, hit.point, wi));
+            px.count_rays.push(CountRay { origin: hit.point, exclude, cap: cap(hit, wi) });
+        }
+        px.count_out.clear();
+        px.count_out.resize(px.count_rays.len(), 0);
+        scene.bvh.count_crossings_bundle(wi, 0.0, f64::INFINITY, &px.count_rays, &mut px.count_out);
+        let mut j = 0;
+        for (i, s) in px.samples.iter().enumerate() {
+            if s.is_some() {
+                px.sample_counts[i * nl + li] = value(px.count_out[j], px.count_rays[j].cap);
+                j += 1;
             }
         }
     }
@@ -1661,6 +1751,42 @@ mod tests {
             shading: DualScattering::with_resolution(Marschner::new(Default::default()), res),
             absorption: Box::new(UniformAbsorption(crate::absorption::sigma_a_rho(0.15, 0.1))),
         }
+    }
+
+    /// A pixel's light counts from one bundle per light ([`light_counts_bundled`], as every
+    /// dual shading with ray counts and single mode use them) are [`light_count`]'s, bit for
+    /// bit: exact counts, capped counts (count_bound > 0) and single mode's shadowed-or-not,
+    /// under a front light and a back light through the hair.
+    #[test]
+    fn bundled_light_counts_equal_light_count() {
+        let scene = grouping_scene(24, 0.0);
+        let prep = Prepared { ambient: None, lights: None };
+        let mut px = PixelSamples::default();
+        let (mut checked, mut counted, mut infinite) = (0, 0, 0);
+        for (mode, count_bound) in [(Mode::Dual, 0.0), (Mode::Dual, 0.05), (Mode::Single, 0.0)] {
+            let settings = RenderSettings { mode, spp: 6, count_bound, ..RenderSettings::default() };
+            for y in 0..24 {
+                for x in 0..24 {
+                    trace_pixel(&scene, &settings, x, y, &mut px);
+                    assert!(light_counts_bundled(&scene, &settings, &mut px));
+                    for (i, s) in px.samples.iter().enumerate() {
+                        let Some((hit, _)) = s else { continue };
+                        for li in 0..scene.lights.len() {
+                            let want = light_count(&scene, &settings, &prep, hit, li);
+                            let got = px.sample_counts[i * scene.lights.len() + li];
+                            assert_eq!(got.to_bits(), want.to_bits(), "{mode:?} bound {count_bound} pixel ({x}, {y}) sample {i} light {li}: {got} vs {want}");
+                            checked += 1;
+                            counted += (want > 0.0 && want.is_finite()) as usize;
+                            infinite += want.is_infinite() as usize;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 3000 && counted > 300 && infinite > 100, "{checked} counts, {counted} finite above 0, {infinite} infinite: not a test of all");
+        // Grid counts are not bundled.
+        let grid = RenderSettings { fibre_count: FibreCount::Grid, ..RenderSettings::default() };
+        assert!(!light_counts_bundled(&scene, &grid, &mut px));
     }
 
     #[test]
