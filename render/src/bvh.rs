@@ -459,6 +459,35 @@ impl Projected {
 /// Rays per traversal of [`Bvh::intersect_bundle`] (the width of its ray masks).
 pub const BUNDLE: usize = 64;
 
+/// Up to four primitives (capsule references) a bundle of camera rays hit, offered to the
+/// next bundle as first candidates ([`Bvh::intersect_bundle_seeded`]).
+#[derive(Clone, Copy, Debug)]
+pub struct BundleSeeds {
+    prims: [u32; 4],
+    len: u8,
+}
+
+impl Default for BundleSeeds {
+    fn default() -> Self {
+        BundleSeeds { prims: [u32::MAX; 4], len: 0 }
+    }
+}
+
+impl BundleSeeds {
+    fn prims(&self) -> &[u32] {
+        &self.prims[..self.len as usize]
+    }
+
+    /// Keeps `pi` unless it is there already or four are (the first four distinct hits).
+    fn add(&mut self, pi: u32) {
+        let n = self.len as usize;
+        if n < 4 && !self.prims[..n].contains(&pi) {
+            self.prims[n] = pi;
+            self.len += 1;
+        }
+    }
+}
+
 /// How [`Bvh::build_with`] splits capsules into pieces (references), by their box's half
 /// surface area (the chance a random ray meets a box is proportional to its area).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -663,28 +692,51 @@ impl Bvh {
     /// capsule's quadratic disagree by rounding (a ray grazing a capsule where it touches its
     /// box, to about 1e-16 relative), which the bundle's margins include and the slab test may
     /// not.
-    pub fn intersect_bundle(&self, rays: &[(DVec3, DVec3)], mut out: impl FnMut(usize, Option<Hit>)) {
+    pub fn intersect_bundle(&self, rays: &[(DVec3, DVec3)], out: impl FnMut(usize, Option<Hit>)) {
+        self.intersect_bundle_seeded(rays, &mut BundleSeeds::default(), out)
+    }
+
+    /// [`Bvh::intersect_bundle`] that first tries the capsules in `seeds` (those a nearby
+    /// bundle hit: the pixel above, for hair hanging down the image) and then replaces them
+    /// with the ones this bundle hit. A seed only gives the traversal an upper bound on each
+    /// ray's hit distance from the start, so it prunes boxes beyond it earlier; the hit is
+    /// still the minimum of (t_in, strand, segment) over every capsule entered, computed with
+    /// the same capsule arithmetic as the traversal's, so the results are bit for bit those
+    /// of `intersect_bundle` whatever the seeds (tested).
+    pub fn intersect_bundle_seeded(&self, rays: &[(DVec3, DVec3)], seeds: &mut BundleSeeds, mut out: impl FnMut(usize, Option<Hit>)) {
+        let old = *seeds;
+        *seeds = BundleSeeds::default();
         for (ci, chunk) in rays.chunks(BUNDLE).enumerate() {
             // The per-ray arrays sized for the chunk: a pixel's few rays do not pay for
             // initialising 64 lanes of each (a third of a 4-ray bundle's cost before).
             match chunk.len() {
-                0..=4 => self.bundle_chunk::<4>(chunk, ci * BUNDLE, &mut out),
-                5..=16 => self.bundle_chunk::<16>(chunk, ci * BUNDLE, &mut out),
-                _ => self.bundle_chunk::<BUNDLE>(chunk, ci * BUNDLE, &mut out),
+                0..=4 => self.bundle_chunk::<4>(chunk, ci * BUNDLE, &old, seeds, &mut out),
+                5..=16 => self.bundle_chunk::<16>(chunk, ci * BUNDLE, &old, seeds, &mut out),
+                _ => self.bundle_chunk::<BUNDLE>(chunk, ci * BUNDLE, &old, seeds, &mut out),
             }
         }
     }
 
-    /// One chunk of [`Bvh::intersect_bundle`] (at most N <= [`BUNDLE`] rays), `out` called with
-    /// the rays' indices offset by `first`.
-    fn bundle_chunk<const N: usize>(&self, chunk: &[(DVec3, DVec3)], first: usize, out: &mut impl FnMut(usize, Option<Hit>)) {
+    /// One chunk of [`Bvh::intersect_bundle_seeded`] (at most N <= [`BUNDLE`] rays), `out`
+    /// called with the rays' indices offset by `first`; the capsules hit are added to `next`.
+    fn bundle_chunk<const N: usize>(
+        &self,
+        chunk: &[(DVec3, DVec3)],
+        first: usize,
+        seeds: &BundleSeeds,
+        next: &mut BundleSeeds,
+        out: &mut impl FnMut(usize, Option<Hit>),
+    ) {
         let mut best = [(f64::INFINITY, u32::MAX); N];
         let d = chunk[0].1;
         let parallel = d.is_finite() && d.length_squared() > 0.0 && chunk.iter().all(|r| r.1 == d && r.0.is_finite());
-        let traced = self.nodes.is_empty() || (parallel && self.bundle_parallel::<N>(chunk, &mut best));
+        let traced = self.nodes.is_empty() || (parallel && self.bundle_parallel::<N>(chunk, seeds, &mut best));
         for (i, &(o, d)) in chunk.iter().enumerate() {
             let hit = if traced {
-                (best[i].1 != u32::MAX).then(|| self.hit_record(best[i].1 as usize, o, d, best[i].0))
+                (best[i].1 != u32::MAX).then(|| {
+                    next.add(best[i].1);
+                    self.hit_record(best[i].1 as usize, o, d, best[i].0)
+                })
             } else {
                 self.intersect(o, d, 0.0, f64::INFINITY, None)
             };
@@ -702,7 +754,7 @@ impl Bvh {
     /// One traversal for up to [`BUNDLE`] rays of one direction (see [`Bvh::intersect_bundle`]):
     /// `best[i]` gets ray i's closest (t_in, primitive), primitive u32::MAX for a miss. False
     /// when the traversal stack overflowed (the caller then traces the rays one by one).
-    fn bundle_parallel<const N: usize>(&self, rays: &[(DVec3, DVec3)], best: &mut [(f64, u32); N]) -> bool {
+    fn bundle_parallel<const N: usize>(&self, rays: &[(DVec3, DVec3)], seeds: &BundleSeeds, best: &mut [(f64, u32); N]) -> bool {
         let n = rays.len();
         debug_assert!((1..=N).contains(&n) && N <= BUNDLE);
         let d = rays[0].1;
@@ -762,6 +814,27 @@ impl Bvh {
             }
             (hit, b[4])
         };
+        // The seeds first: each ray's best so far from the capsules a nearby bundle hit, with
+        // the leaves' arithmetic (so a seed that is the answer is found again there as a tie
+        // with itself, which `closer` keeps).
+        for &pi in seeds.prims() {
+            let Some(c) = self.prims.get(pi as usize) else { continue };
+            let (nrm, rr) = c.axis_test(d);
+            let al = c.along(d);
+            let ck = c.key();
+            for (i, &(o, _)) in rays.iter().enumerate() {
+                if rr.is_some_and(|rr| Capsule::axis_rejects(c.p0, o, nrm, rr)) {
+                    continue;
+                }
+                let Some((t_in, _)) = c.interval_along(&al, o, d) else { continue };
+                if t_in <= 0.0 || !closer(t_in, ck, best[i].0, (key[i] != u64::MAX).then_some(key[i])) {
+                    continue;
+                }
+                best[i] = (t_in, pi);
+                key[i] = ck;
+                lim[i] = s[i] + t_in * dd + m_od;
+            }
+        }
         let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
         let (mut mask, _) = test(0, all, &lim);
         if mask == 0 {
@@ -1711,6 +1784,66 @@ mod tests {
             n += 1;
         });
         assert_eq!(n, 3);
+    }
+
+    #[test]
+    fn seeded_bundles_equal_per_ray_hits_whatever_the_seeds() {
+        use crate::camera::{Camera, Projection};
+        use crate::generate::{swatch, SwatchSpec};
+        let model = swatch(&SwatchSpec { strands: 400, points_per_strand: 25, root_x: [-1.5, 1.5], span: 4.0, ..SwatchSpec::default() }).unwrap();
+        let mut g = FiberGeometry::new();
+        for s in &model.strands {
+            g.push_strand(&s.points, &s.t_at_points(), s.radius);
+        }
+        let bvh = Bvh::build(g);
+        let look = DVec3::new(0.0, 11.0, -0.6);
+        let cams = [
+            Camera::look_at(look + DVec3::Z * 50.0, look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 32, 32).unwrap(),
+            Camera::look_at(look + DVec3::new(10.0, 5.0, 40.0), look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 32, 32).unwrap(),
+            Camera::look_at(look + DVec3::new(2.0, 1.0, 12.0), look, DVec3::Y, Projection::Perspective { fov_y: 0.35 }, 32, 32).unwrap(),
+        ];
+        let mut rng = Rng::new(12, 0);
+        let (mut seeded, mut seed_hits, mut seed_not_closest) = (0, 0, 0);
+        for cam in &cams {
+            for spp in [1usize, 4, 16] {
+                // As the integrator carries them (the pixel above), and random capsules
+                // (mostly missed, sometimes hit behind the answer).
+                let mut columns = vec![BundleSeeds::default(); cam.width as usize];
+                let mut rays = Vec::new();
+                for y in 0..cam.height {
+                    for x in 0..cam.width {
+                        rays.clear();
+                        for _ in 0..spp {
+                            rays.push(cam.ray(x as f64 + rng.uniform(), y as f64 + rng.uniform()));
+                        }
+                        let mut random = BundleSeeds::default();
+                        for _ in 0..4 {
+                            random.add((rng.uniform() * bvh.prims.len() as f64) as u32);
+                        }
+                        for seeds in [&mut columns[x as usize], &mut random] {
+                            for &pi in seeds.prims() {
+                                for r in &rays {
+                                    if let Some((t, _)) = bvh.prims[pi as usize].interval(r.0, r.1) {
+                                        seed_hits += 1;
+                                        let want = bvh.intersect(r.0, r.1, 0.0, f64::INFINITY, None).unwrap();
+                                        if t > want.distance {
+                                            seed_not_closest += 1;
+                                        }
+                                    }
+                                }
+                            }
+                            seeded += seeds.prims().len();
+                            bvh.intersect_bundle_seeded(&rays, seeds, |i, hit| {
+                                let want = bvh.intersect(rays[i].0, rays[i].1, 0.0, f64::INFINITY, None);
+                                assert!(same_hit(&hit, &want), "pixel ({x}, {y}) ray {i}: {hit:?} vs {want:?}");
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        // Seeds were offered, many were hit, and some of those hits were not the closest.
+        assert!(seeded > 5000 && seed_hits > 2000 && seed_not_closest > 50, "{seeded} seeds, {seed_hits} seed hits, {seed_not_closest} not closest");
     }
 
     #[test]

@@ -52,7 +52,7 @@
 //!
 //! `dual` adds the local multiple backscatter d_b f_back (energy 4 A_b over the sphere) with
 //! its own longitudinal weights; `single` keeps only the unscattered light (hard occlusion).
-use crate::bvh::{Bvh, CountRay, Hit};
+use crate::bvh::{Bvh, BundleSeeds, CountRay, Hit};
 use crate::camera::Camera;
 use crate::density::{DensityGrids, FibreMoments, GridLayout};
 use crate::image_io::Image;
@@ -529,6 +529,10 @@ pub(crate) struct PixelSamples {
     count_rays: Vec<CountRay>,
     count_out: Vec<usize>,
     sample_counts: Vec<f64>,
+    /// Per column of a tile, the capsules the last pixel traced in that column hit: the
+    /// camera rays' first candidates in the pixel below (hair hangs down the image, so they
+    /// are often the answer; they never change it).
+    column_seeds: [BundleSeeds; TILE as usize],
 }
 
 /// Hits shaded together: the representative sample (an index into
@@ -555,7 +559,10 @@ pub(crate) fn trace_pixel(scene: &RenderScene, settings: &RenderSettings, x: u32
         scene.camera.ray(x as f64 + dx, y as f64 + dy)
     }));
     let (rays, samples) = (&px.rays, &mut px.samples);
-    scene.bvh.intersect_bundle(rays, |i, hit| samples.push(hit.map(|hit| (hit, -rays[i].1))));
+    // (Adding the left neighbour's capsules as seeds too measured no better: 0.429 against
+    // 0.421 s CPU for the bench crop at 4 spp, best of 50 renders each.)
+    let seeds = &mut px.column_seeds[(x % TILE) as usize];
+    scene.bvh.intersect_bundle_seeded(rays, seeds, |i, hit| samples.push(hit.map(|hit| (hit, -rays[i].1))));
 }
 
 /// Groups the hits of `px.samples` into `px.groups` for shading (the integrator's and the
