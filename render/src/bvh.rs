@@ -1721,25 +1721,29 @@ mod tests {
         assert_eq!(checked, 28);
     }
 
-    #[test]
-    fn bundles_equal_per_ray_hits_bit_for_bit() {
+    /// A dense swatch (`strands` over 3 mm; 600 give ~20 layers of coverage) and three
+    /// `px` x `px` cameras whose views extend past the hair (misses): orthographic face-on,
+    /// orthographic oblique (directions with no zero component) and perspective.
+    fn dense_swatch_views(strands: usize, px: u32) -> (Bvh, [crate::camera::Camera; 3]) {
         use crate::camera::{Camera, Projection};
         use crate::generate::{swatch, SwatchSpec};
-        // A dense swatch (600 strands over 3 mm, ~20 layers of coverage) seen by an
-        // orthographic and a perspective camera whose views extend past the hair (misses).
-        let model = swatch(&SwatchSpec { strands: 600, points_per_strand: 25, root_x: [-1.5, 1.5], span: 4.0, ..SwatchSpec::default() }).unwrap();
+        let model = swatch(&SwatchSpec { strands, points_per_strand: 25, root_x: [-1.5, 1.5], span: 4.0, ..SwatchSpec::default() }).unwrap();
         let mut g = FiberGeometry::new();
         for s in &model.strands {
             g.push_strand(&s.points, &s.t_at_points(), s.radius);
         }
-        let bvh = Bvh::build(g);
         let look = DVec3::new(0.0, 11.0, -0.6);
         let cams = [
-            Camera::look_at(look + DVec3::Z * 50.0, look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 40, 40).unwrap(),
-            // Oblique: directions with no zero component.
-            Camera::look_at(look + DVec3::new(10.0, 5.0, 40.0), look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 40, 40).unwrap(),
-            Camera::look_at(look + DVec3::new(2.0, 1.0, 12.0), look, DVec3::Y, Projection::Perspective { fov_y: 0.35 }, 40, 40).unwrap(),
+            Camera::look_at(look + DVec3::Z * 50.0, look, DVec3::Y, Projection::Orthographic { height: 4.0 }, px, px).unwrap(),
+            Camera::look_at(look + DVec3::new(10.0, 5.0, 40.0), look, DVec3::Y, Projection::Orthographic { height: 4.0 }, px, px).unwrap(),
+            Camera::look_at(look + DVec3::new(2.0, 1.0, 12.0), look, DVec3::Y, Projection::Perspective { fov_y: 0.35 }, px, px).unwrap(),
         ];
+        (Bvh::build(g), cams)
+    }
+
+    #[test]
+    fn bundles_equal_per_ray_hits_bit_for_bit() {
+        let (bvh, cams) = dense_swatch_views(600, 40);
         let mut rng = Rng::new(11, 0);
         for (ci, cam) in cams.iter().enumerate() {
             for spp in [1usize, 3, 4, 16, 100] {
@@ -1788,20 +1792,7 @@ mod tests {
 
     #[test]
     fn seeded_bundles_equal_per_ray_hits_whatever_the_seeds() {
-        use crate::camera::{Camera, Projection};
-        use crate::generate::{swatch, SwatchSpec};
-        let model = swatch(&SwatchSpec { strands: 400, points_per_strand: 25, root_x: [-1.5, 1.5], span: 4.0, ..SwatchSpec::default() }).unwrap();
-        let mut g = FiberGeometry::new();
-        for s in &model.strands {
-            g.push_strand(&s.points, &s.t_at_points(), s.radius);
-        }
-        let bvh = Bvh::build(g);
-        let look = DVec3::new(0.0, 11.0, -0.6);
-        let cams = [
-            Camera::look_at(look + DVec3::Z * 50.0, look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 32, 32).unwrap(),
-            Camera::look_at(look + DVec3::new(10.0, 5.0, 40.0), look, DVec3::Y, Projection::Orthographic { height: 4.0 }, 32, 32).unwrap(),
-            Camera::look_at(look + DVec3::new(2.0, 1.0, 12.0), look, DVec3::Y, Projection::Perspective { fov_y: 0.35 }, 32, 32).unwrap(),
-        ];
+        let (bvh, cams) = dense_swatch_views(400, 32);
         let mut rng = Rng::new(12, 0);
         let (mut seeded, mut seed_hits, mut seed_not_closest) = (0, 0, 0);
         for cam in &cams {
