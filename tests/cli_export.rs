@@ -177,15 +177,15 @@ fn the_bundled_example_fit_exports_to_all_three() {
         assert_exit(&o, 0);
         assert!(String::from_utf8_lossy(&o.stdout).contains("wrote"), "{to}");
         let text = std::fs::read_to_string(&out).unwrap();
-        // The header: units, the fibre's provenance (this fit used the default Marschner fibre)
-        // and the fit's warnings.
+        // The header: units, the fibre's provenance (this fit used the default Chiang fibre,
+        // passed on as it is) and the fit's warnings.
         assert!(
             text.contains("per unit") && text.contains("RADIUS"),
             "{to}: units"
         );
         assert!(
-            text.contains("Marschner") && text.contains("alpha = -alpha_R"),
-            "{to}: fibre mapping"
+            text.contains("The fit's own fibre: Chiang") && !text.contains("alpha = -alpha_R"),
+            "{to}: fibre provenance"
         );
         let doc: Value = serde_json::from_str(&std::fs::read_to_string(&fit).unwrap()).unwrap();
         for w in doc["warnings"].as_array().unwrap() {

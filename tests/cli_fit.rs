@@ -93,7 +93,7 @@ fn bundled_example_writes_fit_compare_and_curves() {
     assert!(v["quality"]["delta_e00_mean"].as_f64().unwrap() >= 0.0);
     assert!(v["warnings"].is_array());
     // The fibre the fit used, every key present (the spec gives none: the default model).
-    assert_eq!(v["fiber"]["model"], "marschner");
+    assert_eq!(v["fiber"]["model"], "chiang");
     assert_eq!(v["fiber"]["eta"], 1.55);
     for png in [&cmp, &plot] {
         let img = image::open(png).expect("a readable PNG");

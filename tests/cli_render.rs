@@ -255,7 +255,8 @@ fn exr_pixels(p: &Path) -> Vec<f32> {
 }
 
 /// `--explain` prints the plan before the work, and the render is that plan: a skipped ambient
-/// is really not evaluated (the image equals a render of the scene with ambient 0 by hand), and
+/// is really not evaluated (the image equals a render of the scene with ambient 0 by hand,
+/// planned alike), and
 /// a plan that skips nothing renders exactly what the plain render does.
 #[test]
 fn explain_prints_the_plan_and_renders_exactly_it() {
@@ -287,16 +288,30 @@ fn explain_prints_the_plan_and_renders_exactly_it() {
     );
     let mut off = weak.clone();
     off["ambient"] = json!([0, 0, 0]);
+    // By hand: the same scene with ambient 0, planned the same way, so that every other
+    // decision (a lobe the plan skips, such as a direct TT that leaves away from the camera)
+    // is the same in both and the ambient is the only difference.
     let by_hand = dir.join("by_hand.exr");
-    assert_clean_exit(
-        &melanin(&[
-            "render",
-            &write(&dir, "off.json", &off),
-            "-o",
-            by_hand.to_str().unwrap(),
-            "--quiet",
-        ]),
-        0,
+    let o_off = melanin(&[
+        "render",
+        &write(&dir, "off.json", &off),
+        "-o",
+        by_hand.to_str().unwrap(),
+        "--explain",
+    ]);
+    assert_clean_exit(&o_off, 0);
+    let lobe_lines = |e: &str| -> Vec<String> {
+        e.lines()
+            .filter(|l| {
+                l.contains("(direct)") || l.contains("scattering") || l.contains("backscatter")
+            })
+            .map(|l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+            .collect()
+    };
+    assert_eq!(
+        lobe_lines(&e),
+        lobe_lines(&stderr(&o_off)),
+        "both plans decide the lobes alike"
     );
     let with_ambient = dir.join("with_ambient.exr");
     assert_clean_exit(
@@ -331,9 +346,12 @@ fn explain_prints_the_plan_and_renders_exactly_it() {
         mean(&c)
     );
 
-    // Strong ambient: the only skip is TT, which is exactly 0 under this front light (the lobe
-    // has no root toward the camera), so the plan renders the plain render exactly; to stdout.
-    let strong = write(&dir, "strong.json", &small_scene(0.2));
+    // Strong ambient, Marschner's fibre: the only skip is TT, which is exactly 0 under this
+    // front light (Marschner's TT lobe has no root toward the camera; Chiang's logistic lobe is
+    // small there but not 0), so the plan renders the plain render exactly; to stdout.
+    let mut strong = small_scene(0.2);
+    strong["fiber"] = json!({ "model": "marschner" });
+    let strong = write(&dir, "strong.json", &strong);
     let (p, q) = (dir.join("p.exr"), dir.join("q.exr"));
     let o = melanin(&[
         "render",

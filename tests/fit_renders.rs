@@ -10,7 +10,7 @@ use melanin_fitting::photo::Photo;
 use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::spec::FitSpec;
 use melanin_fitting::surrogate::SurrogateConfig;
-use melanin_physics::fiber::FiberParams;
+use melanin_physics::fiber_config::FiberConfig;
 use std::path::Path;
 
 mod common;
@@ -29,7 +29,7 @@ fn scene(regions_json: &str, seed: u64, root_x: [f64; 2]) -> String {
     format!(
         r#"{{
   "hair": {{ "swatch": {{ "seed": {seed}, "strands": 1200, "points_per_strand": 33, "root_x": [{}, {}] }} }},
-  "fiber": {{ "eta": 1.55, "alpha_r_deg": -5, "beta_r_deg": 7.5 }},
+  "fiber": {{ "model": "chiang", "eta": 1.55, "beta_m": 0.3, "beta_n": 0.3, "alpha_deg": 2 }},
   "regions": {regions_json},
   "jitter_seed": {seed},
   "camera": {{ "projection": "orthographic", "position": [-4, 0, 100], "look_at": [-4, 0, 0], "ortho_scale": 30 }},
@@ -68,7 +68,7 @@ fn fit(photo: &Photo, regions: &[String], knots: usize, exposure: &str) -> FitSt
         AMBIENT / IRRADIANCE
     );
     let spec = FitSpec::from_json(&spec, Path::new(""), None).expect("spec");
-    let physics = RenderPhysics::new(FiberParams::default());
+    let physics = RenderPhysics::new(FiberConfig::default());
     run_fit(
         &spec,
         photo,
@@ -238,7 +238,7 @@ fn cycles_renders_fit_in_every_format() {
         eprintln!("skipped: the Cycles data folder was not found (set MELANIN_CYCLES_DIR)");
         return;
     };
-    let physics = RenderPhysics::new(FiberParams::default());
+    let physics = RenderPhysics::new(FiberConfig::default());
     eprintln!("| case | file | rho_e root / tip (truth) | rho_p root / tip (truth) | std rho_e | std rho_p | exposure (truth 3.0) | Delta E00 mean |");
     eprintln!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for case in ["light_blonde", "medium_brown", "ombre"] {

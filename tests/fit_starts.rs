@@ -1,14 +1,21 @@
-//! 20 random starts of the fit agree on suite-like photos. Small suite-like swatch
-//! photos (strand renderer, per-strand jitter, a 5% ambient the fitter does not know, the
-//! regress suite's light), each fitted with 20 seeded random starts besides the deterministic
-//! ones. Agreement means: every start ends at a cost within 1 (delta chi^2, residuals are in
-//! units of their expected error) of the best, and at rho_e, rho_p within 0.01 of the answer
-//! or, where the photo leaves the melanin loose (dark hair, a flat valley), within 2 reported
-//! std. The one exception allowed, at most 1 start in 20: a start drawn dark enough to run onto
-//! the black plateau (rho_e > 0.5 at its end: the body colour there is absorbed to ~1e-10, so
-//! the cost is flat to machine precision and no local method can leave), which the data reject
-//! by more than 25 (5 sigma) and the multi-start answer therefore never is. The spread is
-//! printed (`--nocapture`).
+//! 20 random starts of the fit never beat its own answer, and those that reach the answer's
+//! valley agree with it. Small suite-like swatch photos (strand renderer, per-strand jitter, a
+//! 5% ambient the fitter does not know, the regress suite's light), each fitted with 20 seeded
+//! random starts besides the deterministic ones.
+//!
+//! * The deterministic starts alone find the best cost that any of the 20 random starts finds
+//!   (to 1e-6): the answer a user gets is the multi-start optimum.
+//! * Agreement: a start that ends within 1 (delta chi^2, residuals are in units of their
+//!   expected error) of the best ends at rho_e, rho_p within 0.01 of the answer or, where the
+//!   photo leaves the melanin loose (dark hair, a flat valley), within 2 reported std.
+//! * A start may end in another local minimum only where the data reject it by more than 4
+//!   (2 sigma), and at most [`MAX_ELSEWHERE`] of the 20 do. Such minima exist: on light hair
+//!   the trade of eumelanin for pheomelanin and ambient has a second valley (about 7.5 above
+//!   the best on the blonde photo with Chiang's fibre). One kind is a dead end no local method
+//!   can leave: the black plateau (rho_e > 0.5 at its end: the body colour there is absorbed to
+//!   ~1e-10, so the cost is flat to machine precision).
+//!
+//! The spread is printed (`--nocapture`).
 use melanin_fitting::fit::{run_fit_with, FitState};
 use melanin_fitting::photo::Photo;
 use melanin_fitting::physics::RenderPhysics;
@@ -21,6 +28,9 @@ use std::path::Path;
 mod common;
 
 const N: usize = 96;
+
+/// Random starts of 20 allowed to end in a local minimum other than the answer's.
+const MAX_ELSEWHERE: usize = 5;
 const LIGHT: [f64; 3] = [0.3, 0.5, 0.81];
 
 fn photo(e: f64, p: f64, seed: u64) -> Photo {
@@ -83,10 +93,16 @@ fn twenty_random_starts_agree() {
         let r = &st.regions[0];
         assert_eq!(st.random_starts.len(), 20);
         let (mut de, mut dp, mut dc) = (0.0f64, 0.0f64, 0.0f64);
-        let mut stalled = 0;
+        let mut elsewhere = 0;
         for s in &st.random_starts {
-            if s.cost - st.best_cost > 25.0 && s.rho_e[0][0] > 0.5 {
-                stalled += 1;
+            if s.cost - st.best_cost > 1.0 {
+                assert!(
+                    s.cost - st.best_cost > 4.0,
+                    "truth ({e}, {p}): a start ended at cost {} vs best {}: a minimum the data do not reject",
+                    s.cost,
+                    st.best_cost
+                );
+                elsewhere += 1;
                 continue;
             }
             let (ee, pp) = (
@@ -96,14 +112,6 @@ fn twenty_random_starts_agree() {
             de = de.max(ee);
             dp = dp.max(pp);
             dc = dc.max(s.cost - st.best_cost);
-            assert!(
-                s.cost - st.best_cost <= 1.0,
-                "truth ({e}, {p}): a start ended at cost {} vs best {} at rho_e {:?} rho_p {:?}",
-                s.cost,
-                st.best_cost,
-                s.rho_e,
-                s.rho_p
-            );
             assert!(
                 ee <= 0.01_f64.max(2.0 * r.std_e[0]),
                 "truth ({e}, {p}): rho_e {} vs {} +- {}",
@@ -120,16 +128,23 @@ fn twenty_random_starts_agree() {
             );
         }
         assert!(
-            stalled <= 1,
-            "truth ({e}, {p}): {stalled} of 20 starts stalled on the black plateau"
+            elsewhere <= MAX_ELSEWHERE,
+            "truth ({e}, {p}): {elsewhere} of 20 starts ended in another minimum"
+        );
+        let deterministic = fit(&ph, &physics, 0);
+        assert!(
+            deterministic.best_cost <= st.best_cost + 1e-6,
+            "truth ({e}, {p}): the deterministic starts end at {} but a random start reaches {}",
+            deterministic.best_cost,
+            st.best_cost
         );
         eprintln!(
-            "truth ({e}, {p}): answer rho_e {:.3} +- {:.3}, rho_p {:.3} +- {:.3}; {} of 20 starts agree: max |d rho_e| {de:.4}, max |d rho_p| {dp:.4}, max cost above best {dc:.4}; {stalled} stalled on the black plateau",
+            "truth ({e}, {p}): answer rho_e {:.3} +- {:.3}, rho_p {:.3} +- {:.3}; {} of 20 starts agree: max |d rho_e| {de:.4}, max |d rho_p| {dp:.4}, max cost above best {dc:.4}; {elsewhere} in other minima (> 4 above)",
             r.rho_e[0],
             r.std_e[0],
             r.rho_p[0],
             r.std_p[0],
-            20 - stalled
+            20 - elsewhere
         );
         // The same seed gives the same fit; the default has no random starts.
         let again = fit(&ph, &physics, 20);
@@ -138,6 +153,6 @@ fn twenty_random_starts_agree() {
             again.random_starts.last().map(|s| s.cost),
             st.random_starts.last().map(|s| s.cost)
         );
-        assert!(fit(&ph, &physics, 0).random_starts.is_empty());
+        assert!(deterministic.random_starts.is_empty());
     }
 }

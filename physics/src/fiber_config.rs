@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 /// The model a `"fiber"` object without a `model` key means.
-pub const DEFAULT_MODEL: &str = "marschner";
+pub const DEFAULT_MODEL: &str = "chiang";
 
 /// The model names `model` accepts.
 pub const MODELS: [&str; 2] = ["marschner", "chiang"];

@@ -306,36 +306,50 @@ fn renders_are_deterministic_for_a_seed() {
 }
 
 /// Delta E00 between the crop means of a dual render and a path-traced render of the same
-/// swatch. `path_spp` path samples on `px` x `px` pixels.
+/// swatch with fibre `model`. `path_spp` path samples on `px` x `px` pixels.
 fn dual_vs_path(
+    model: &str,
     rho_e: f64,
     rho_p: f64,
     px: u32,
     dual_spp: u32,
     path_spp: u32,
 ) -> (f64, [f64; 3], [f64; 3]) {
-    let d = crop_mean(&render_value(&swatch_scene(rho_e, rho_p, px, dual_spp, "dual")).image);
-    let p = crop_mean(&render_value(&swatch_scene(rho_e, rho_p, px, path_spp, "path")).image);
+    let scene = |spp, mode| {
+        let mut v = swatch_scene(rho_e, rho_p, px, spp, mode);
+        v["fiber"] = json!({ "model": model });
+        v
+    };
+    let d = crop_mean(&render_value(&scene(dual_spp, "dual")).image);
+    let p = crop_mean(&render_value(&scene(path_spp, "path")).image);
     (delta_e00(d, p), d, p)
 }
 
 /// The agreement of dual scattering with the path-traced reference, Delta E00 of the crop
-/// means, per case: (name, rho_e, rho_p, converged bound, fast bound). The fast test uses 16
-/// path samples on 24 x 24 px, whose noise (about 0.3 Delta E00) its bounds add.
-const DUAL_VS_PATH: [(&str, f64, f64, f64, f64); 3] = [
-    ("blonde", 0.07, 0.06, 2.5, 2.8),
-    ("brown", 0.2, 0.1, 2.0, 2.5),
-    ("black", 0.5, 0.05, 1.0, 1.0),
+/// means, per case: (name, fibre model, rho_e, rho_p, converged bound, fast bound). The fast
+/// test uses 16 path samples on 24 x 24 px, whose noise (about 0.3 Delta E00) its bounds add.
+/// With Chiang's fibre dark hair reads darker in `dual` than in `path` (12 % on black): dual
+/// scattering shades the single scattering in the far field (averaged over the offset h across
+/// the fibre), while the path tracer shades each hit at its own h, and the h that reflects the
+/// light toward the camera lies on the fibre's lit side, which other fibres shadow less.
+/// Marschner's lobes are far-field in both modes, so the two agree more closely there.
+const DUAL_VS_PATH: [(&str, &str, f64, f64, f64, f64); 6] = [
+    ("blonde", "marschner", 0.07, 0.06, 2.5, 2.8),
+    ("brown", "marschner", 0.2, 0.1, 2.0, 2.5),
+    ("black", "marschner", 0.5, 0.05, 1.0, 1.0),
+    ("blonde", "chiang", 0.07, 0.06, 2.5, 2.2),
+    ("brown", "chiang", 0.2, 0.1, 2.0, 2.0),
+    ("black", "chiang", 0.5, 0.05, 2.0, 1.8),
 ];
 
 #[test]
 fn dual_agrees_with_path_on_a_small_swatch_fast() {
-    for (name, e, p, _, bound) in DUAL_VS_PATH {
-        let (de, d, r) = dual_vs_path(e, p, 24, 16, 16);
-        println!("{name}: dual {d:.4?} path {r:.4?} dE00 {de:.2}");
+    for (name, model, e, p, _, bound) in DUAL_VS_PATH {
+        let (de, d, r) = dual_vs_path(model, e, p, 24, 16, 16);
+        println!("{name} ({model}): dual {d:.4?} path {r:.4?} dE00 {de:.2}");
         assert!(
             de < bound,
-            "{name}: Delta E00 {de:.2} (dual {d:?}, path {r:?})"
+            "{name} ({model}): Delta E00 {de:.2} (dual {d:?}, path {r:?})"
         );
     }
 }
@@ -344,14 +358,14 @@ fn dual_agrees_with_path_on_a_small_swatch_fast() {
 /// 1024-spp path reference on the crop means, for blonde, brown and black. About 5 minutes on 2 cores:
 /// `cargo test --release -p melanin-render --test render -- --ignored --nocapture`.
 #[test]
-#[ignore = "slow (about 5 min on 2 cores, 1024-spp path references); the always-run _fast variant checks the same at 16 spp"]
+#[ignore = "slow (about 10 min on 2 cores, 1024-spp path references); the always-run _fast variant checks the same at 16 spp"]
 fn dual_agrees_with_path_on_a_small_swatch_converged() {
-    for (name, e, p, bound, _) in DUAL_VS_PATH {
-        let (de, d, r) = dual_vs_path(e, p, 48, 64, 1024);
-        println!("{name}: dual {d:.4?} path {r:.4?} dE00 {de:.2}");
+    for (name, model, e, p, bound, _) in DUAL_VS_PATH {
+        let (de, d, r) = dual_vs_path(model, e, p, 48, 64, 1024);
+        println!("{name} ({model}): dual {d:.4?} path {r:.4?} dE00 {de:.2}");
         assert!(
             de < bound,
-            "{name}: Delta E00 {de:.2} (dual {d:?}, path {r:?})"
+            "{name} ({model}): Delta E00 {de:.2} (dual {d:?}, path {r:?})"
         );
     }
 }

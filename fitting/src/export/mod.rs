@@ -683,7 +683,7 @@ mod tests {
 
     #[test]
     fn marschner_tilt_changes_sign() {
-        let f = renderer_fibre(Some(&FiberConfig::default()));
+        let f = renderer_fibre(Some(&FiberConfig::default_for("marschner").unwrap()));
         assert!(
             (f.params.alpha.to_degrees() - 5.0).abs() < 1e-12,
             "{:?}",
