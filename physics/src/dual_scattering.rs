@@ -1060,6 +1060,28 @@ impl DualScattering {
         })
     }
 
+    /// [`DualScattering::shade_rgb`] with the single scattering of the direct light given:
+    /// `single` is S per channel (1/sr, cos(theta_i) not included) of the unoccluded light, as
+    /// the caller evaluated it (at the view ray's offset h across the fibre, for a model that
+    /// shades per offset). The direct term is then D `single` cos(theta_i), D = max(0, 1 - n)
+    /// the direct fraction; every other term is as in `shade_rgb`. With `single` the
+    /// far-field S of the direct lobes this equals `shade_rgb` bit for bit.
+    pub fn shade_rgb_with_single(
+        &self,
+        wi: DVec3,
+        wo: DVec3,
+        tangent: DVec3,
+        sigma_a: [f64; 3],
+        n_fibres: f64,
+        single: [f64; 3],
+    ) -> [f64; 3] {
+        let a = FiberAngles::from_directions(wi, wo, tangent);
+        [0, 1, 2].map(|c| {
+            self.terms_with(&a, sigma_a[c], n_fibres, Some(single[c]), false)
+                .total()
+        })
+    }
+
     /// The four parts of [`DualScattering::shade`] (and D, T_f, sigma_f^2) for the tests, the
     /// planner and the fitter; `total()` equals `shade`.
     pub fn terms(&self, a: &FiberAngles, sigma_a: f64, n_fibres: f64) -> ShadingTerms {

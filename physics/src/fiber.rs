@@ -91,6 +91,12 @@ impl FiberModel for Fiber {
     fn eval_at(&self, wi: DVec3, p: &ScatterPoint) -> [f64; 3] {
         dispatch!(self, m => m.eval_at(wi, p))
     }
+    fn eval_at_masked(&self, wi: DVec3, p: &ScatterPoint, lobes: [bool; 3]) -> [f64; 3] {
+        dispatch!(self, m => m.eval_at_masked(wi, p, lobes))
+    }
+    fn shades_per_offset(&self) -> bool {
+        dispatch!(self, m => m.shades_per_offset())
+    }
     fn sample(&self, p: &ScatterPoint, rng: &mut Rng) -> Option<DVec3> {
         dispatch!(self, m => m.sample(p, rng))
     }

@@ -110,6 +110,21 @@ pub trait FiberModel: Send + Sync {
     /// a model that has no offset dependence). 1/sr. This is what a path tracer evaluates.
     fn eval_at(&self, wi: DVec3, p: &ScatterPoint) -> [f64; 3];
 
+    /// [`FiberModel::eval_at`] summed over the lobe slots [R, TT, TRT + p >= 3] whose `lobes`
+    /// flag is true, per channel, 1/sr; the far field when `p.h` is None or the model has no
+    /// offset dependence (then it equals the sum of [`FiberModel::lobes_rgb_masked`]).
+    fn eval_at_masked(&self, wi: DVec3, p: &ScatterPoint, lobes: [bool; 3]) -> [f64; 3] {
+        let a = FiberAngles::from_directions(wi, p.wo, p.tangent);
+        let l = self.lobes_rgb_masked(&a, p.sigma_a, lobes);
+        [0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c])
+    }
+
+    /// Whether [`FiberModel::eval_at`] depends on the offset h of the view ray across the
+    /// fibre (Chiang's model does; Marschner's, as implemented here, is far-field only).
+    fn shades_per_offset(&self) -> bool {
+        false
+    }
+
     /// Draws a light direction `wi` for the scattering event `p` (unit), or None when the draw
     /// leaves the sphere of directions (the density of [`FiberModel::pdf`] is that of the
     /// unnormalised draw, so dropping these keeps an estimate exact).

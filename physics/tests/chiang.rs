@@ -815,3 +815,59 @@ proptest! {
         }
     }
 }
+
+/// `eval_at_masked`: all lobes on is `eval_at` (per offset and far field); the masked sums add
+/// up to it; with no offset it is the far-field `lobes_rgb_masked`; and Chiang shades per offset
+/// while Marschner does not.
+#[test]
+fn masked_evaluation_at_an_offset_adds_up() {
+    let m = Chiang::new(ChiangParams::default());
+    assert!(m.shades_per_offset());
+    assert!(!melanin_physics::marschner::Marschner::new(Default::default()).shades_per_offset());
+    let mut rng = Rng::new(17, 0);
+    for _ in 0..200 {
+        let wi = uniform_sphere(rng.uniform(), rng.uniform());
+        let wo = uniform_sphere(rng.uniform(), rng.uniform());
+        let u = DVec3::new(0.1, 0.98, 0.05).normalize();
+        let sigma = [
+            0.05 + rng.uniform(),
+            2.0 * rng.uniform(),
+            5.0 * rng.uniform(),
+        ];
+        for h in [None, Some(2.0 * rng.uniform() - 1.0)] {
+            let p = ScatterPoint {
+                tangent: u,
+                wo,
+                h,
+                sigma_a: sigma,
+                weight: [1.0; 3],
+            };
+            let all = m.eval_at_masked(wi, &p, [true; 3]);
+            let want = m.eval_at(wi, &p);
+            let parts: Vec<[f64; 3]> = (0..3)
+                .map(|k| {
+                    let mut on = [false; 3];
+                    on[k] = true;
+                    m.eval_at_masked(wi, &p, on)
+                })
+                .collect();
+            for c in 0..3 {
+                assert!(all[c].is_finite() && all[c] >= 0.0);
+                assert!(
+                    (all[c] - want[c]).abs() <= 1e-12 * want[c].abs().max(1e-300),
+                    "{all:?} vs {want:?} at h {h:?}"
+                );
+                let sum: f64 = parts.iter().map(|q| q[c]).sum();
+                assert!((sum - all[c]).abs() <= 1e-12 * all[c].max(1e-300));
+            }
+            if h.is_none() {
+                let a = FiberAngles::from_directions(wi, wo, u);
+                let l = m.lobes_rgb_masked(&a, sigma, [true, false, true]);
+                let got = m.eval_at_masked(wi, &p, [true, false, true]);
+                for c in 0..3 {
+                    assert!((got[c] - (l[0][c] + l[2][c])).abs() <= 1e-12 * got[c].max(1e-300));
+                }
+            }
+        }
+    }
+}

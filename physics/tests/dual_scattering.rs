@@ -10,6 +10,7 @@
 use melanin_physics::absorption::sigma_a_rho;
 use melanin_physics::dual_scattering::*;
 use melanin_physics::fiber::FiberParams;
+use melanin_physics::fiber_model::FiberModel;
 use melanin_physics::marschner::{FiberAngles, Lobe, Marschner};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::sync::OnceLock;
@@ -972,4 +973,38 @@ fn count_cap_keeps_the_shading_within_its_bound() {
     }
     // No bound: no cap.
     assert_eq!(ds.count_cap(0.3, sigma, 0.0), usize::MAX);
+}
+
+/// `shade_rgb_with_single` given the far-field single scattering is `shade_rgb` bit for bit;
+/// given more single scattering it is brighter by exactly D (single difference) cos(theta_i),
+/// and from one fibre on (D = 0) the single scattering does not matter.
+#[test]
+fn shading_with_a_given_single_scattering() {
+    let ds = DualScattering::new(Marschner::new(FiberParams::default()));
+    let u = glam::DVec3::new(0.0, 1.0, 0.0);
+    let wi = glam::DVec3::new(-0.3, 0.45, 0.84).normalize();
+    let wo = glam::DVec3::new(0.1, -0.2, 1.0).normalize();
+    let sigma = [0.3, 0.6, 1.2];
+    let a = FiberAngles::from_directions(wi, wo, u);
+    let l = ds.model.lobes_rgb(&a, sigma);
+    let far = [0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c]);
+    let cos_i = a.theta_i.cos();
+    for n in [0.0, 0.25, 0.5, 1.0, 3.0] {
+        let base = ds.shade_rgb(wi, wo, u, sigma, n);
+        assert_eq!(
+            ds.shade_rgb_with_single(wi, wo, u, sigma, n, far),
+            base,
+            "n {n}"
+        );
+        let more = ds.shade_rgb_with_single(wi, wo, u, sigma, n, far.map(|v| v + 0.5));
+        let d = (1.0f64 - n).max(0.0);
+        for c in 0..3 {
+            let want = base[c] + d * 0.5 * cos_i;
+            assert!(
+                (more[c] - want).abs() <= 1e-12 * want.max(1e-300),
+                "n {n}: {} vs {want}",
+                more[c]
+            );
+        }
+    }
 }

@@ -328,11 +328,9 @@ fn dual_vs_path(
 /// The agreement of dual scattering with the path-traced reference, Delta E00 of the crop
 /// means, per case: (name, fibre model, rho_e, rho_p, converged bound, fast bound). The fast
 /// test uses 16 path samples on 24 x 24 px, whose noise (about 0.3 Delta E00) its bounds add.
-/// With Chiang's fibre dark hair reads darker in `dual` than in `path` (6 % on black): dual
-/// scattering shades the single scattering in the far field (averaged over the offset h across
-/// the fibre), while the path tracer shades each hit at its own h, and the h that reflects the
-/// light toward the camera lies on the fibre's lit side, which other fibres shadow less.
-/// Marschner's lobes are far-field in both modes, so the two agree more closely there.
+/// With Chiang's fibre both modes shade the direct single scattering at the camera ray's offset
+/// h across the fibre (the h that reflects the light toward the camera lies on the fibre's lit
+/// side, which other fibres shadow less); the multiple scattering of `dual` is far-field.
 const DUAL_VS_PATH: [(&str, &str, f64, f64, f64, f64); 6] = [
     ("blonde", "marschner", 0.07, 0.06, 2.5, 2.8),
     ("brown", "marschner", 0.2, 0.1, 2.0, 2.5),

@@ -507,6 +507,23 @@ impl FiberModel for Chiang {
         [0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c] + l[3][c])
     }
 
+    fn eval_at_masked(&self, wi: DVec3, p: &ScatterPoint, lobes: [bool; 3]) -> [f64; 3] {
+        let Some(h) = p.h else {
+            let g = Pair::from_directions(wi, p.wo, p.tangent);
+            let l = self.lobes_far(&g, p.sigma_a, [lobes[0], lobes[1], lobes[2], lobes[2]]);
+            return [0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c] + l[3][c]);
+        };
+        let g = Pair::from_directions(wi, p.wo, p.tangent);
+        let l = self.lobes_offset(&g, h, p.sigma_a);
+        // The residual lobe (p >= 3) shares the TRT slot.
+        let on = [lobes[0], lobes[1], lobes[2], lobes[2]];
+        [0, 1, 2].map(|c| (0..4).filter(|&k| on[k]).map(|k| l[k][c]).sum())
+    }
+
+    fn shades_per_offset(&self) -> bool {
+        true
+    }
+
     fn sample(&self, p: &ScatterPoint, rng: &mut Rng) -> Option<DVec3> {
         let u = p.tangent.try_normalize()?;
         let wo = p.wo.try_normalize()?;

@@ -1,6 +1,8 @@
 //! Direct light in `dual` and `single` modes: the fibres between a hit and each light (exact
 //! counts, capped counts, bundles or grids) and the light's response through them.
 use super::*;
+use crate::fiber_model::ScatterPoint;
+use melanin_physics::chiang::offset_from_normal;
 
 /// The lights' radiance summed over a pixel's hits with [`Shading::PerFibreCounts`]: each hit's
 /// own fibre counts toward the lights, the response to them evaluated once per group and
@@ -18,6 +20,7 @@ pub(super) fn shade_lights_by_counts(
     }
     px.responses.clear();
     px.cached_counts.clear();
+    let per_offset = scene.shading.model.shades_per_offset();
     let bundled = light_counts_bundled(scene, settings, px);
     for i in 0..px.samples.len() {
         let Some((hit, _)) = &px.samples[i] else {
@@ -32,6 +35,35 @@ pub(super) fn shade_lights_by_counts(
                 light_count(scene, settings, prep, hit, li)
             });
         }
+        // A model that shades per offset: the direct single scattering is this sample's own
+        // (at its h); the rest of the response is shared by the group as for a far-field model.
+        let own = per_offset.then(|| {
+            let (hit, wo) = px.samples[i].as_ref().expect("a hit");
+            let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
+            let sp = scatter_point(hit.tangent, *wo, hit_offset(scene, hit, *wo), sigma);
+            let mut l = [0.0; 3];
+            for (li, light) in scene.lights.iter().enumerate() {
+                let n = px.counts[li];
+                let d = (1.0 - n).max(0.0);
+                if d == 0.0 || n.is_nan() {
+                    continue;
+                }
+                let wi = light.direction;
+                let s = if settings.mode == Mode::Single {
+                    scene.shading.model.eval_at(wi, &sp)
+                } else {
+                    scene
+                        .shading
+                        .model
+                        .eval_at_masked(wi, &sp, scene.shading.direct_lobes)
+                };
+                let cos_i = (1.0 - wi.dot(hit.tangent).powi(2)).max(0.0).sqrt();
+                for c in 0..3 {
+                    l[c] += light.irradiance[c] * d * s[c] * cos_i;
+                }
+            }
+            l
+        });
         let found = px
             .responses
             .iter()
@@ -47,8 +79,20 @@ pub(super) fn shade_lights_by_counts(
                 let sigma = scene.absorption.sigma_a(rep.strand, rep.t);
                 let mut l = [0.0; 3];
                 for (li, light) in scene.lights.iter().enumerate() {
-                    let f =
-                        light_response(scene, settings, li, *wo, rep.tangent, sigma, px.counts[li]);
+                    let f = if per_offset {
+                        light_rest(scene, settings, li, *wo, rep.tangent, sigma, px.counts[li])
+                    } else {
+                        light_response(
+                            scene,
+                            settings,
+                            li,
+                            *wo,
+                            rep.tangent,
+                            sigma,
+                            px.counts[li],
+                            None,
+                        )
+                    };
                     for c in 0..3 {
                         l[c] += light.irradiance[c] * f[c];
                     }
@@ -58,11 +102,32 @@ pub(super) fn shade_lights_by_counts(
                 l
             }
         };
+        let own = own.unwrap_or([0.0; 3]);
         for c in 0..3 {
-            sum[c] += l[c];
+            sum[c] += l[c] + own[c];
         }
     }
     sum
+}
+
+/// [`light_response`] without its direct single scattering (which a model that shades per
+/// offset adds per sample): `dual`, every other dual-scattering term; `single`, nothing.
+fn light_rest(
+    scene: &RenderScene,
+    settings: &RenderSettings,
+    li: usize,
+    wo: DVec3,
+    u: DVec3,
+    sigma: [f64; 3],
+    n: f64,
+) -> [f64; 3] {
+    if settings.mode == Mode::Single {
+        return [0.0; 3];
+    }
+    let wi = scene.lights[li].direction;
+    scene
+        .shading
+        .shade_rgb_with_single(wi, wo, u, sigma, n, [0.0; 3])
 }
 
 /// Which terms [`shade_hit`] evaluates: the directional lights (fibre counts, Marschner and
@@ -101,10 +166,11 @@ pub(super) fn shade_hit(
     counts: Option<&[f64]>,
 ) -> [f64; 3] {
     let sigma = scene.absorption.sigma_a(hit.strand, hit.t);
+    let h = hit_offset(scene, hit, wo);
     let mut l = [0.0; 3];
     for li in (0..scene.lights.len()).filter(|_| terms.lights) {
         let n = counts.map_or_else(|| light_count(scene, settings, prep, hit, li), |c| c[li]);
-        let f = light_response(scene, settings, li, wo, hit.tangent, sigma, n);
+        let f = light_response(scene, settings, li, wo, hit.tangent, sigma, n, h);
         for c in 0..3 {
             l[c] += scene.lights[li].irradiance[c] * f[c];
         }
@@ -271,7 +337,10 @@ pub(super) fn bundle_counts(
 
 /// The response (per unit irradiance) toward wo of a fibre of tangent u and absorption sigma
 /// to light `li` through n fibres ([`light_count`]): `dual`, `DualScattering::shade_rgb`;
-/// `single`, S cos(theta_i) when lit and 0 when shadowed.
+/// `single`, S cos(theta_i) when lit and 0 when shadowed. `h`: the view ray's offset across
+/// the fibre ([`hit_offset`]); where it is given the single scattering of the direct light is
+/// shaded there, as the path tracer shades its first vertex, else in the far field.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn light_response(
     scene: &RenderScene,
     settings: &RenderSettings,
@@ -280,17 +349,60 @@ pub(super) fn light_response(
     u: DVec3,
     sigma: [f64; 3],
     n: f64,
+    h: Option<f64>,
 ) -> [f64; 3] {
     let wi = scene.lights[li].direction;
+    let model = &scene.shading.model;
     if settings.mode == Mode::Single {
         if n > 0.0 {
             return [0.0; 3];
         }
-        let s = scene.shading.model.eval_rgb(wi, wo, u, sigma);
+        let s = match h {
+            Some(_) => model.eval_at(wi, &scatter_point(u, wo, h, sigma)),
+            None => model.eval_rgb(wi, wo, u, sigma),
+        };
         let cos_i = (1.0 - wi.dot(u).powi(2)).max(0.0).sqrt();
         return s.map(|v| v * cos_i);
     }
-    scene.shading.shade_rgb(wi, wo, u, sigma, n)
+    match h {
+        Some(_) => {
+            // The direct fraction max(0, 1 - n) is 0 from one fibre on: no single term to shade.
+            let single = if n < 1.0 {
+                model.eval_at_masked(
+                    wi,
+                    &scatter_point(u, wo, h, sigma),
+                    scene.shading.direct_lobes,
+                )
+            } else {
+                [0.0; 3]
+            };
+            scene
+                .shading
+                .shade_rgb_with_single(wi, wo, u, sigma, n, single)
+        }
+        None => scene.shading.shade_rgb(wi, wo, u, sigma, n),
+    }
+}
+
+/// The offset h = sin(gamma_o) of the view ray `wo` across the fibre at `hit` (from the
+/// surface normal there, `chiang::offset_from_normal`) for a fibre model that shades per
+/// offset; None (far field) for one that does not.
+pub(super) fn hit_offset(scene: &RenderScene, hit: &Hit, wo: DVec3) -> Option<f64> {
+    scene
+        .shading
+        .model
+        .shades_per_offset()
+        .then(|| offset_from_normal(hit.tangent, wo, hit.point - hit.axis_point))
+}
+
+fn scatter_point(u: DVec3, wo: DVec3, h: Option<f64>, sigma: [f64; 3]) -> ScatterPoint {
+    ScatterPoint {
+        tangent: u,
+        wo,
+        h,
+        sigma_a: sigma,
+        weight: [1.0; 3],
+    }
 }
 
 /// 1 - e^{-m} for m >= 0 given e = [`exp_neg`](-m): 1 - e for m >= 0.5 (relative error at most
