@@ -17,6 +17,7 @@ pub mod photo;
 pub mod physics;
 pub mod plan;
 pub mod plot;
+pub mod response;
 pub mod result;
 pub mod solver;
 pub mod spec;
