@@ -3,7 +3,6 @@
 
 use crate::cli_error::{write_stdout, CliError};
 use melanin_fitting::fit::{run_fit_with, FitState};
-use melanin_fitting::photo::Photo;
 use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::solver::FitOptions;
 use melanin_fitting::spec::FitSpec;
@@ -150,7 +149,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     };
     bar.set_message("reading photo");
     let t = Instant::now();
-    let photo = Photo::open(&spec.photo).map_err(|e| CliError::usage(e.to_string()))?;
+    let photo =
+        melanin_fitting::fit::open_photo(&spec).map_err(|e| CliError::usage(e.to_string()))?;
     times.push(("decode photo".into(), t.elapsed().as_secs_f64()));
 
     bar.set_message("fibre model tables");
@@ -239,6 +239,16 @@ pub fn run(args: Args) -> Result<(), CliError> {
         quality.delta_e00_mean,
         quality.delta_e00_p95
     );
+    if let Some(c) = &state.chart {
+        out += &format!(
+            "chart ({}): Delta E00 mean {:.2}, max {:.2} over {} patches; photo encoding {}\n",
+            c.kind,
+            c.mean_delta_e00,
+            c.max_delta_e00,
+            c.patches.iter().filter(|p| p.used).count(),
+            doc.photo_encoding
+        );
+    }
     if !state.random_starts.is_empty() {
         out += &starts_summary(&state);
     }

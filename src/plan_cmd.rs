@@ -81,7 +81,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     } else if v.get("regions").is_some() && v.get("light").is_some() {
         let spec = FitSpec::from_file(&args.input, args.photo.as_deref())
             .map_err(|e| CliError::usage(e.0))?;
-        let photo = Photo::open(&spec.photo).map_err(|e| CliError::usage(e.to_string()))?;
+        let photo =
+            melanin_fitting::fit::open_photo(&spec).map_err(|e| CliError::usage(e.to_string()))?;
         let plan = plan_fit(&spec, &photo, &FitPlanOptions::default()).map_err(CliError::usage)?;
         write_stdout(&plan.explain())
     } else {

@@ -1145,7 +1145,7 @@ pub fn run_case(
     let fitted = FitSpec::from_file(spec_path, None)
         .map_err(|e| e.to_string())
         .and_then(|spec| {
-            let photo = Photo::open(&spec.photo).map_err(|e| e.to_string())?;
+            let photo = melanin_fitting::fit::open_photo(&spec).map_err(|e| e.to_string())?;
             let state = fit_with_deadline(spec, photo.clone(), physics.clone(), FIT_TIMEOUT)?;
             Ok((photo, state))
         });

@@ -11,7 +11,8 @@ use crate::objective::{
 use crate::photo::Photo;
 use crate::solver::{lbfgs, solve, solve_with, FitOptions, MAX_ITERS};
 use crate::spec::{
-    region_pixels, Ambient, Depth, Exposure, FitSpec, Light, SpecError, Specular, DEFAULT_DEPTH,
+    region_pixels, Ambient, Depth, Exposure, FitSpec, Light, PhotoEncoding, SpecError, Specular,
+    DEFAULT_DEPTH,
 };
 use crate::surrogate::{
     build_ambient, build_tables_with_ambient, depth_weights, PixelPhysics, SurrogateConfig, Tables,
@@ -90,8 +91,14 @@ pub struct FitState {
     /// The light direction used (camera space) and how it was known.
     pub light_dir: DVec3,
     pub light_source: &'static str,
-    /// "value", "reference" or "highlights".
+    /// "value", "reference", "chart" or "highlights".
     pub exposure_source: &'static str,
+    /// What the chart said (exposure "chart"): gains, per-patch residuals.
+    pub chart: Option<crate::chart::ChartCalibration>,
+    /// How the photo was decoded: "srgb" or "linear" (or "chart", with `response`).
+    pub decoding: &'static str,
+    /// The camera response the photo was linearised with (`photo_encoding` "chart").
+    pub response: Option<crate::response::Response>,
     /// Relative std of the exposure (0 when given).
     pub exposure_rel_std: f64,
     /// "given" (spec `model.ambient` a number) or "fitted".
@@ -128,6 +135,25 @@ pub fn light_candidates() -> Vec<DVec3> {
         }
     }
     v
+}
+
+/// The photo of a spec, decoded by its `photo_encoding`: with "chart", the stored codes
+/// linearised by the camera response fitted to `exposure.chart` (errors name the key).
+pub fn open_photo(spec: &FitSpec) -> Result<Photo, FitError> {
+    let decode = spec.photo_encoding.map(|e| e.decode());
+    let mut photo =
+        Photo::open_as(&spec.photo, decode).map_err(|e| FitError::Input(e.to_string()))?;
+    if spec.photo_encoding == Some(PhotoEncoding::Chart) {
+        let Exposure::Chart(chart) = &spec.exposure else {
+            return Err(FitError::Spec(SpecError(
+                "key `photo_encoding`: \"chart\" needs `exposure.chart`".into(),
+            )));
+        };
+        chart.check_inside(photo.width, photo.height)?;
+        let fit = crate::chart::fit_chart_response(&photo, chart)?;
+        photo.apply_response(fit.response);
+    }
+    Ok(photo)
 }
 
 struct Prepared {
@@ -180,10 +206,20 @@ pub fn run_fit_with(
 
     progress("regions");
     let px = region_pixels(spec, photo)?;
-    let exposure_model = match spec.exposure {
-        Exposure::Value(e) => ExposureModel::Fixed(e),
+    let mut chart = None;
+    let exposure_model = match &spec.exposure {
+        Exposure::Value(e) => ExposureModel::Fixed(*e),
         Exposure::Auto => ExposureModel::Auto,
-        Exposure::Reference { rect, albedo } => {
+        Exposure::Chart(c) => {
+            let cal =
+                crate::chart::calibrate(photo, c, |v| photo.code_of(v)).map_err(FitError::Input)?;
+            warnings.extend(cal.warnings.iter().cloned());
+            // The chart's value of albedo 1 per channel is a white card's reading.
+            let mean = cal.gains;
+            chart = Some(cal);
+            ExposureModel::Reference { mean, albedo: 1.0 }
+        }
+        &Exposure::Reference { rect, albedo } => {
             let (mean, n, nc) = photo.rect_mean(rect);
             if n == 0 {
                 return Err(FitError::Input(format!(
@@ -511,10 +547,11 @@ pub fn run_fit_with(
         .collect();
 
     // Warnings.
-    let exposure_source = match exposure_model {
-        ExposureModel::Fixed(_) => "value",
-        ExposureModel::Reference { .. } => "reference",
-        ExposureModel::Auto => "highlights",
+    let exposure_source = match spec.exposure {
+        Exposure::Value(_) => "value",
+        Exposure::Reference { .. } => "reference",
+        Exposure::Chart(_) => "chart",
+        Exposure::Auto => "highlights",
     };
     if exposure_model == ExposureModel::Auto {
         // Share of the predicted light that is the colourless R lobe, at its best bin.
@@ -612,6 +649,17 @@ pub fn run_fit_with(
         light_dir,
         light_source,
         exposure_source,
+        chart,
+        decoding: match &photo.transfer {
+            crate::photo::Transfer::Srgb => "srgb",
+            crate::photo::Transfer::Linear => "linear",
+            crate::photo::Transfer::Code => "codes",
+            crate::photo::Transfer::Response(_) => "chart",
+        },
+        response: match &photo.transfer {
+            crate::photo::Transfer::Response(r) => Some(r.clone()),
+            _ => None,
+        },
         exposure_rel_std,
         ambient_source: if layout.ambient.is_some() {
             "fitted"

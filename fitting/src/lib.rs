@@ -8,6 +8,7 @@
 //! materials.
 
 pub mod binning;
+pub mod chart;
 pub mod compare;
 pub mod export;
 pub mod fit;

@@ -1,10 +1,14 @@
 //! Photo ingest: PNG, JPEG (EXIF orientation applied), TIFF and OpenEXR, decoded to linear RGB.
 //!
-//! Integer files (8 and 16 bit) are taken as sRGB-encoded and linearised with the exact sRGB
-//! curve (IEC 61966-2-1); float files (EXR, float TIFF) are taken as linear, scene-referred.
+//! By default integer files (8 and 16 bit) are taken as sRGB-encoded and linearised with the
+//! exact sRGB curve (IEC 61966-2-1), and float files (EXR, float TIFF) as linear,
+//! scene-referred. [`Decode`] overrides that (the spec's `photo_encoding`): sRGB or linear for
+//! any file, or the stored codes themselves, to be linearised by a camera response fitted to a
+//! chart in the photo ([`Photo::apply_response`]).
 //! Clipped pixels carry no information about the colour of the hair (a channel at the top of the
 //! range could have been any brighter value), so they are marked and left out of the fit, and
 //! counted so the report can say how many were lost.
+use crate::response::Response;
 use image::{DynamicImage, ImageDecoder, ImageReader};
 use std::path::Path;
 
@@ -13,22 +17,51 @@ use std::path::Path;
 pub struct Photo {
     pub width: usize,
     pub height: usize,
-    /// Linear RGB per pixel (for a float file the values as stored; for an integer file the
-    /// sRGB-decoded value in [0, 1]).
+    /// Linear RGB per pixel (by default: for a float file the values as stored, for an integer
+    /// file the sRGB-decoded value in [0, 1]; see [`Transfer`]).
     pub rgb: Vec<[f32; 3]>,
     /// True where the pixel is clipped (integer: a channel within [`CLIP_MARGIN_CODES`] codes
     /// of the maximum; float: a NaN or infinite channel). Clipped pixels are left out of fits.
     pub clipped: Vec<bool>,
-    /// How the file was encoded, for the report.
+    /// How the file stored its values, for the report.
     pub encoding: Encoding,
+    /// How the stored values became `rgb`.
+    pub transfer: Transfer,
 }
 
 /// How a photo file stored its values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Encoding {
-    Srgb8,
-    Srgb16,
-    LinearFloat,
+    /// 8-bit integers.
+    Int8,
+    /// 16-bit integers.
+    Int16,
+    /// Floats (EXR, float TIFF).
+    Float,
+}
+
+/// How to decode the stored values (the spec's `photo_encoding`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decode {
+    /// sRGB-encoded (the default for integer files).
+    Srgb,
+    /// Linear (the default for float files): integer codes over their maximum, floats as stored.
+    Linear,
+    /// The codes as stored (integers over their maximum, floats as stored), not yet linear.
+    Code,
+}
+
+/// How the stored values became the photo's `rgb`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Transfer {
+    /// Through the sRGB curve.
+    Srgb,
+    /// Taken as linear.
+    Linear,
+    /// Codes as stored, not yet linear ([`Decode::Code`]).
+    Code,
+    /// Through a fitted camera response (in its units: green albedo 1 of the chart reads 1).
+    Response(Response),
 }
 
 /// Integer codes within this many 8-bit steps of the maximum count as clipped: JPEG ringing and
@@ -76,13 +109,19 @@ impl Photo {
             height,
             rgb,
             clipped,
-            encoding: Encoding::LinearFloat,
+            encoding: Encoding::Float,
+            transfer: Transfer::Linear,
         }
     }
 
     /// Reads PNG, JPEG, TIFF or EXR (format from the content, not the extension), applying the
     /// EXIF orientation (`image::open` does not, so this decodes through `into_decoder`).
     pub fn open(path: &Path) -> Result<Photo, PhotoError> {
+        Photo::open_as(path, None)
+    }
+
+    /// [`Photo::open`] with a decoding (None: the default of the file's kind).
+    pub fn open_as(path: &Path, decode: Option<Decode>) -> Result<Photo, PhotoError> {
         let p = path.display().to_string();
         let rerr = |msg: String| PhotoError::Read {
             path: p.clone(),
@@ -99,11 +138,16 @@ impl Photo {
             .unwrap_or(image::metadata::Orientation::NoTransforms);
         let mut img = DynamicImage::from_decoder(decoder).map_err(|e| rerr(e.to_string()))?;
         img.apply_orientation(orientation);
-        Photo::from_dynamic(&img).map_err(|msg| PhotoError::Format { path: p, msg })
+        Photo::from_dynamic_as(&img, decode).map_err(|msg| PhotoError::Format { path: p, msg })
     }
 
     /// Converts a decoded image: integer formats through the sRGB curve, floats as linear.
     pub fn from_dynamic(img: &DynamicImage) -> Result<Photo, String> {
+        Photo::from_dynamic_as(img, None)
+    }
+
+    /// [`Photo::from_dynamic`] with a decoding (None: the default of the image's kind).
+    pub fn from_dynamic_as(img: &DynamicImage, decode: Option<Decode>) -> Result<Photo, String> {
         let (w, h) = (img.width() as usize, img.height() as usize);
         if w == 0 || h == 0 {
             return Err("the image is empty (0 pixels)".into());
@@ -113,8 +157,9 @@ impl Photo {
             | DynamicImage::ImageLumaA8(_)
             | DynamicImage::ImageRgb8(_)
             | DynamicImage::ImageRgba8(_) => {
+                let decode = decode.unwrap_or(Decode::Srgb);
                 let lut: Vec<f32> = (0..256)
-                    .map(|c| srgb_to_linear(c as f64 / 255.0) as f32)
+                    .map(|c| int_value(c as f64 / 255.0, decode))
                     .collect();
                 let buf = img.to_rgb8();
                 let limit = 255.0 - CLIP_MARGIN_CODES;
@@ -133,15 +178,17 @@ impl Photo {
                     height: h,
                     rgb,
                     clipped,
-                    encoding: Encoding::Srgb8,
+                    encoding: Encoding::Int8,
+                    transfer: transfer_of(decode),
                 })
             }
             DynamicImage::ImageLuma16(_)
             | DynamicImage::ImageLumaA16(_)
             | DynamicImage::ImageRgb16(_)
             | DynamicImage::ImageRgba16(_) => {
+                let decode = decode.unwrap_or(Decode::Srgb);
                 let lut: Vec<f32> = (0..65536)
-                    .map(|c| srgb_to_linear(c as f64 / 65535.0) as f32)
+                    .map(|c| int_value(c as f64 / 65535.0, decode))
                     .collect();
                 let buf = img.to_rgb16();
                 let limit = 65535.0 - CLIP_MARGIN_CODES * 257.0;
@@ -160,15 +207,53 @@ impl Photo {
                     height: h,
                     rgb,
                     clipped,
-                    encoding: Encoding::Srgb16,
+                    encoding: Encoding::Int16,
+                    transfer: transfer_of(decode),
                 })
             }
             DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
                 let buf = img.to_rgb32f();
-                let rgb: Vec<[f32; 3]> = buf.pixels().map(|p| p.0).collect();
-                Ok(Photo::from_linear(w, h, rgb))
+                let decode = decode.unwrap_or(Decode::Linear);
+                let rgb: Vec<[f32; 3]> = buf
+                    .pixels()
+                    .map(|p| match decode {
+                        // Display-referred floats: the sRGB curve, its power law continued
+                        // above 1 and negative values read as 0.
+                        Decode::Srgb => p.0.map(|v| {
+                            if v.is_finite() {
+                                srgb_to_linear(v.max(0.0) as f64) as f32
+                            } else {
+                                v
+                            }
+                        }),
+                        Decode::Linear | Decode::Code => p.0,
+                    })
+                    .collect();
+                let mut ph = Photo::from_linear(w, h, rgb);
+                ph.transfer = transfer_of(decode);
+                Ok(ph)
             }
             other => Err(format!("unsupported pixel format {:?}", other.color())),
+        }
+    }
+
+    /// Linearises a photo decoded to codes ([`Decode::Code`]) through a fitted camera response;
+    /// the clipped marks stay those of the codes.
+    pub fn apply_response(&mut self, response: Response) {
+        for p in &mut self.rgb {
+            *p = p.map(|v| response.linear(v as f64) as f32);
+        }
+        self.transfer = Transfer::Response(response);
+    }
+
+    /// The code (stored value in [0, 1]) a linear value of this photo came from, when the file
+    /// has a code range: None for a float file taken as linear (its values have no top).
+    pub fn code_of(&self, linear: f64) -> Option<f64> {
+        match &self.transfer {
+            Transfer::Srgb => Some(linear_to_srgb(linear)),
+            Transfer::Linear => (self.encoding != Encoding::Float).then_some(linear),
+            Transfer::Code => Some(linear),
+            Transfer::Response(r) => Some(r.code(linear)),
         }
     }
 
@@ -208,6 +293,22 @@ impl Photo {
             }
         }
         (s, n, nc)
+    }
+}
+
+/// An integer code's value (code over the maximum, in [0, 1]) under a decoding.
+fn int_value(v: f64, decode: Decode) -> f32 {
+    match decode {
+        Decode::Srgb => srgb_to_linear(v) as f32,
+        Decode::Linear | Decode::Code => v as f32,
+    }
+}
+
+fn transfer_of(decode: Decode) -> Transfer {
+    match decode {
+        Decode::Srgb => Transfer::Srgb,
+        Decode::Linear => Transfer::Linear,
+        Decode::Code => Transfer::Code,
     }
 }
 
@@ -268,7 +369,7 @@ mod tests {
         let p = d.join("a.png");
         img.save(&p).unwrap();
         let ph = Photo::open(&p).unwrap();
-        assert_eq!(ph.encoding, Encoding::Srgb8);
+        assert_eq!(ph.encoding, Encoding::Int8);
         assert!((ph.at(0, 0)[0] - srgb_to_linear(128.0 / 255.0)).abs() < 1e-6);
         assert_eq!(ph.clipped, vec![false, true, true]);
         assert_eq!(ph.clipped_count(), 2);
@@ -286,7 +387,7 @@ mod tests {
         let p = d.join("b.png");
         DynamicImage::ImageRgb16(img16.clone()).save(&p).unwrap();
         let ph = Photo::open(&p).unwrap();
-        assert_eq!(ph.encoding, Encoding::Srgb16);
+        assert_eq!(ph.encoding, Encoding::Int16);
         assert!((ph.at(0, 0)[0] - srgb_to_linear(32768.0 / 65535.0)).abs() < 1e-6);
         assert_eq!(ph.clipped, vec![true, false]);
         let t = d.join("b.tiff");
@@ -300,10 +401,46 @@ mod tests {
         let e = d.join("c.exr");
         DynamicImage::ImageRgb32F(f).save(&e).unwrap();
         let pe = Photo::open(&e).unwrap();
-        assert_eq!(pe.encoding, Encoding::LinearFloat);
+        assert_eq!(pe.encoding, Encoding::Float);
         // Float values are linear as stored, above 1 included.
         assert_eq!(pe.at(0, 0), [0.25, 3.5, 0.01f32 as f64]);
         assert_eq!(pe.clipped, vec![false, true]);
+    }
+
+    #[test]
+    fn decodings_override_the_default() {
+        let d = tmpdir("decode");
+        let mut img = image::RgbImage::new(2, 1);
+        img.put_pixel(0, 0, image::Rgb([128, 51, 255]));
+        img.put_pixel(1, 0, image::Rgb([0, 10, 200]));
+        let p = d.join("d.png");
+        img.save(&p).unwrap();
+        let lin = Photo::open_as(&p, Some(Decode::Linear)).unwrap();
+        assert_eq!(lin.transfer, Transfer::Linear);
+        assert!((lin.at(0, 0)[0] - 128.0 / 255.0).abs() < 1e-6);
+        assert_eq!(lin.code_of(0.25), Some(0.25));
+        assert_eq!(lin.clipped, vec![true, false]);
+        let mut codes = Photo::open_as(&p, Some(Decode::Code)).unwrap();
+        assert_eq!(codes.transfer, Transfer::Code);
+        assert!((codes.at(1, 0)[2] - 200.0 / 255.0).abs() < 1e-6);
+        // Through a response (here the square of the code): values and code_of invert.
+        let r = Response {
+            ln_code: vec![(0.1f64).ln(), 0.0],
+            ln_linear: vec![2.0 * (0.1f64).ln(), 0.0],
+        };
+        codes.apply_response(r);
+        assert!((codes.at(1, 0)[2] - (200.0f64 / 255.0).powi(2)).abs() < 1e-5);
+        assert!((codes.code_of(0.25).unwrap() - 0.5).abs() < 1e-9);
+        assert_eq!(codes.clipped, vec![true, false]);
+
+        let mut f = image::Rgb32FImage::new(1, 1);
+        f.put_pixel(0, 0, image::Rgb([0.5, 2.0, -0.1]));
+        let e = d.join("d.exr");
+        DynamicImage::ImageRgb32F(f).save(&e).unwrap();
+        let pe = Photo::open_as(&e, Some(Decode::Srgb)).unwrap();
+        assert!((pe.at(0, 0)[0] - srgb_to_linear(0.5)).abs() < 1e-6);
+        assert!(pe.at(0, 0)[1] > 4.0 && pe.at(0, 0)[2] == 0.0);
+        assert_eq!(Photo::open(&e).unwrap().code_of(0.5), None);
     }
 
     #[test]

@@ -96,6 +96,28 @@ impl Response {
         self.ln_linear_at(code.max(CODE_FLOOR).ln()).exp()
     }
 
+    /// The inverse: the smallest code in [[`CODE_FLOOR`], 1] whose linear value reaches
+    /// `linear` (1 when none does; the floor below its value). By bisection: the curve is
+    /// non-decreasing but may be flat, so it has no closed inverse.
+    pub fn code(&self, linear: f64) -> f64 {
+        if !(linear > self.linear(CODE_FLOOR)) {
+            return CODE_FLOOR;
+        }
+        if self.linear(1.0) < linear {
+            return 1.0;
+        }
+        let (mut lo, mut hi) = (CODE_FLOOR, 1.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if self.linear(mid) >= linear {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
+    }
+
     /// ln h at ln code `u` (piecewise linear, straight beyond the ends).
     fn ln_linear_at(&self, u: f64) -> f64 {
         let (x, y) = (&self.ln_code, &self.ln_linear);

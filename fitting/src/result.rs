@@ -15,7 +15,16 @@
 //!       "bins": [{"t": t, "pixels": N, "observed": [r, g, b], "predicted": [r, g, b]}, ...]
 //!     }
 //!   },
-//!   "exposure": {"value": E, "rel_std": s, "source": "value" | "reference" | "highlights"},
+//!   "exposure": {"value": E, "rel_std": s, "source": "value" | "reference" | "chart" | "highlights"},
+//!   "photo_encoding": "srgb" | "linear" | "chart",
+//!   "chart": {                                                   only with exposure "chart"
+//!     "kind": "colorchecker24" | "custom", "gains": [r, g, b],
+//!     "delta_e00_mean": m, "delta_e00_max": M,
+//!     "patches": [{"name": "...", "delta_e00": d, "used": true, "measured": [r, g, b],
+//!                  "reference": [r, g, b]}, ...],
+//!     "response": {"code": [...], "linear": [...], "code_range": [lo, hi],
+//!                  "end_slopes": [s0, s1]}                      only with photo_encoding "chart"
+//!   },
 //!   "white_balance": [r, g, b],
 //!   "light": {"direction": [x, y, z], "source": "given" | "flash" | "fitted"},
 //!   "ambient": a, "ambient_fit": {"source": "given" | "fitted", "log_std": s}, "depth": D,
@@ -94,6 +103,45 @@ pub struct ExposureJson {
     pub source: &'static str,
 }
 
+/// One chart patch: its Delta E00 against the reference, whether it entered the gains, and
+/// its linear albedo as measured and as published.
+#[derive(Serialize)]
+pub struct ChartPatchJson {
+    pub name: String,
+    pub delta_e00: f64,
+    pub used: bool,
+    pub measured: [f64; 3],
+    pub reference: [f64; 3],
+}
+
+/// Samples of the fitted camera response: code (display-referred, [0, 1]) -> linear value
+/// (green albedo 1 of the chart reads 1), the codes the chart covered, and the log-log slopes
+/// the curve is continued with outside them.
+#[derive(Serialize)]
+pub struct ResponseJson {
+    pub code: Vec<f64>,
+    pub linear: Vec<f64>,
+    pub code_range: [f64; 2],
+    pub end_slopes: [f64; 2],
+}
+
+/// The chart's calibration (exposure "chart").
+#[derive(Serialize)]
+pub struct ChartJson {
+    pub kind: &'static str,
+    pub gains: [f64; 3],
+    pub delta_e00_mean: f64,
+    pub delta_e00_max: f64,
+    pub patches: Vec<ChartPatchJson>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub response: Option<ResponseJson>,
+}
+
+/// Codes at which the response is sampled for the report.
+pub const RESPONSE_CODES: [f64; 12] = [
+    0.02, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.98,
+];
+
 #[derive(Serialize)]
 pub struct LightJson {
     pub direction: [f64; 3],
@@ -121,6 +169,10 @@ pub struct FitJson {
     pub height: usize,
     pub regions: BTreeMap<String, RegionJson>,
     pub exposure: ExposureJson,
+    /// How the photo was decoded: "srgb", "linear" or "chart" (the fitted response).
+    pub photo_encoding: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chart: Option<ChartJson>,
     pub white_balance: [f64; 3],
     pub light: LightJson,
     pub ambient: f64,
@@ -245,6 +297,33 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
             rel_std: r6(state.exposure_rel_std),
             source: state.exposure_source,
         },
+        photo_encoding: match state.response {
+            Some(_) => "chart",
+            None => state.decoding,
+        },
+        chart: state.chart.as_ref().map(|c| ChartJson {
+            kind: c.kind,
+            gains: c.gains.map(r6),
+            delta_e00_mean: r6(c.mean_delta_e00),
+            delta_e00_max: r6(c.max_delta_e00),
+            patches: c
+                .patches
+                .iter()
+                .map(|p| ChartPatchJson {
+                    name: p.name.clone(),
+                    delta_e00: r6(p.delta_e00),
+                    used: p.used,
+                    measured: p.measured.map(r6),
+                    reference: p.reference.map(r6),
+                })
+                .collect(),
+            response: state.response.as_ref().map(|r| ResponseJson {
+                code: RESPONSE_CODES.to_vec(),
+                linear: RESPONSE_CODES.iter().map(|&p| r6(r.linear(p))).collect(),
+                code_range: r.code_range().map(r6),
+                end_slopes: r.end_slopes().map(r6),
+            }),
+        }),
         white_balance: state.white_balance().map(r6),
         light: LightJson {
             direction: [r6(d.x), r6(d.y), r6(d.z)],

@@ -15,9 +15,14 @@
 //!   "knots": 4
 //! }
 //! ```
+//! `exposure` may instead be `{"chart": {"kind": "colorchecker24", "patches": [[x, y, w, h], ...]}}`
+//! or `{"chart": {"patches": [{"rect": [x, y, w, h], "srgb8": [r, g, b]}, ...]}}` (see
+//! [`crate::chart`]); `photo_encoding` is `"srgb"`, `"linear"` or `"chart"` (default: sRGB for
+//! integer files, linear for float files).
 //! Pixel coordinates: x right, y down, origin top-left. `light.direction` is in camera space
 //! (x right, y up, z toward the camera), from the hair toward the light.
-use crate::photo::Photo;
+use crate::chart::{parse_chart, Chart};
+use crate::photo::{Decode, Photo};
 use glam::DVec3;
 use serde::Deserialize;
 use serde_json::Value;
@@ -55,7 +60,7 @@ impl Light {
 }
 
 /// How the exposure is known.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Exposure {
     /// pixel = E x radiance, where the radiance is that of the hair under a light of unit
     /// irradiance (so E includes the light's irradiance and the camera's exposure).
@@ -63,6 +68,9 @@ pub enum Exposure {
     /// A diffuse patch of known albedo facing the camera, lit by the same light (and ambient):
     /// gives exposure and white balance. Rect in pixels [x, y, w, h].
     Reference { rect: [usize; 4], albedo: f64 },
+    /// A colour chart facing the camera, lit like a reference patch: gives exposure and white
+    /// balance from all its patches (and the camera response, with `photo_encoding` "chart").
+    Chart(Chart),
     /// From the colourless R highlight of the hair itself (warned when there is none).
     Auto,
 }
@@ -161,6 +169,28 @@ pub struct Region {
     pub tip: [f64; 2],
 }
 
+/// How the photo's stored values are decoded (key `photo_encoding`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PhotoEncoding {
+    /// The sRGB curve (default for integer files).
+    Srgb,
+    /// Linear (default for float files).
+    Linear,
+    /// The camera response fitted to `exposure.chart`.
+    Chart,
+}
+
+impl PhotoEncoding {
+    /// How the photo file is decoded before any response is applied.
+    pub fn decode(self) -> Decode {
+        match self {
+            PhotoEncoding::Srgb => Decode::Srgb,
+            PhotoEncoding::Linear => Decode::Linear,
+            PhotoEncoding::Chart => Decode::Code,
+        }
+    }
+}
+
 /// A parsed fit spec.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitSpec {
@@ -168,6 +198,8 @@ pub struct FitSpec {
     pub photo: PathBuf,
     pub light: Light,
     pub exposure: Exposure,
+    /// How to decode the photo (None: by the file's kind).
+    pub photo_encoding: Option<PhotoEncoding>,
     pub regions: Vec<Region>,
     /// Control points per curve, evenly spread over t in [0, 1] (1 = constant).
     pub knots: usize,
@@ -183,6 +215,8 @@ struct RawSpec {
     light: Value,
     #[serde(default)]
     exposure: Option<Value>,
+    #[serde(default)]
+    photo_encoding: Option<Value>,
     regions: Vec<Value>,
     #[serde(default)]
     knots: Option<Value>,
@@ -253,6 +287,24 @@ impl FitSpec {
         let exposure = match &raw.exposure {
             None => Exposure::Auto,
             Some(v) => parse_exposure(v)?,
+        };
+        let photo_encoding = match &raw.photo_encoding {
+            None => None,
+            Some(Value::String(s)) if s == "srgb" => Some(PhotoEncoding::Srgb),
+            Some(Value::String(s)) if s == "linear" => Some(PhotoEncoding::Linear),
+            Some(Value::String(s)) if s == "chart" => {
+                if !matches!(exposure, Exposure::Chart(_)) {
+                    return err(
+                        "key `photo_encoding`: \"chart\" needs `exposure.chart` (the camera response is fitted to the chart's patches)",
+                    );
+                }
+                Some(PhotoEncoding::Chart)
+            }
+            Some(v) => {
+                return err(format!(
+                    "key `photo_encoding`: {v} is not \"srgb\", \"linear\" or \"chart\""
+                ))
+            }
         };
         let knots = match &raw.knots {
             None => 1,
@@ -341,6 +393,7 @@ impl FitSpec {
             photo,
             light,
             exposure,
+            photo_encoding,
             regions,
             knots,
             fiber: raw.fiber,
@@ -415,6 +468,9 @@ impl FitSpec {
                     "key `exposure.reference.rect` {rect:?} lies outside the {w}x{h} photo"
                 ));
             }
+        }
+        if let Exposure::Chart(chart) = &self.exposure {
+            chart.check_inside(w, h)?;
         }
         for (i, r) in self.regions.iter().enumerate() {
             if let Area::Rects(rs) = &r.area {
@@ -582,8 +638,17 @@ fn parse_exposure(v: &Value) -> Result<Exposure, SpecError> {
     match v {
         Value::String(s) if s == "auto" => Ok(Exposure::Auto),
         Value::Object(m) => {
-            if let Some(k) = m.keys().find(|k| *k != "value" && *k != "reference") {
-                return err(format!("key `exposure`: unknown key `{k}` (expected `value` or `reference`)"));
+            if let Some(k) = m
+                .keys()
+                .find(|k| *k != "value" && *k != "reference" && *k != "chart")
+            {
+                return err(format!("key `exposure`: unknown key `{k}` (expected `value`, `reference` or `chart`)"));
+            }
+            if let Some(c) = m.get("chart") {
+                if m.len() > 1 {
+                    return err("key `exposure`: give exactly one of `value`, `reference` or `chart`");
+                }
+                return Ok(Exposure::Chart(parse_chart(c)?));
             }
             match (m.get("value"), m.get("reference")) {
                 (Some(e), None) => match e.as_f64() {
@@ -614,11 +679,11 @@ fn parse_exposure(v: &Value) -> Result<Exposure, SpecError> {
                     }
                 }
                 (None, Some(o)) => err(format!("key `exposure.reference`: {o} is not an object")),
-                _ => err("key `exposure`: give exactly one of `value` or `reference`"),
+                _ => err("key `exposure`: give exactly one of `value`, `reference` or `chart`"),
             }
         }
         other => err(format!(
-            "key `exposure`: {other} is not \"auto\", {{\"value\": E}} or {{\"reference\": {{...}}}}"
+            "key `exposure`: {other} is not \"auto\", {{\"value\": E}}, {{\"reference\": {{...}}}} or {{\"chart\": {{...}}}}"
         )),
     }
 }
