@@ -868,6 +868,76 @@ mod tests {
     }
 
     #[test]
+    fn chart_exposure_and_photo_encoding_keys() {
+        let rects: Vec<String> = (0..24).map(|i| format!("[{}, 0, 4, 4]", 4 * i)).collect();
+        let cc = format!(
+            r#"{{"chart": {{"kind": "colorchecker24", "patches": [{}]}}}}"#,
+            rects.join(", ")
+        );
+        let mk = |exp: &str, enc: &str| {
+            parse(&format!(
+                r#"{{"photo": "p.png", "light": "auto", "exposure": {exp}, {enc}
+                 "regions": [{{"name": "a", "rects": [[0,0,1,1]], "root": [0,0], "tip": [0,5]}}]}}"#
+            ))
+        };
+        let s = mk(&cc, r#""photo_encoding": "chart","#).unwrap();
+        assert_eq!(s.photo_encoding, Some(PhotoEncoding::Chart));
+        match &s.exposure {
+            Exposure::Chart(c) => {
+                assert_eq!(c.patches.len(), 24);
+                assert_eq!(c.patches[23].name, "black 2");
+            }
+            other => panic!("expected a chart, got {other:?}"),
+        }
+        assert_eq!(mk(&cc, "").unwrap().photo_encoding, None);
+        assert_eq!(
+            mk(r#""auto""#, r#""photo_encoding": "linear","#)
+                .unwrap()
+                .photo_encoding,
+            Some(PhotoEncoding::Linear)
+        );
+        for (exp, enc, key) in [
+            (
+                r#""auto""#,
+                r#""photo_encoding": "chart","#,
+                "photo_encoding",
+            ),
+            (
+                r#"{"value": 2}"#,
+                r#""photo_encoding": "chart","#,
+                "exposure.chart",
+            ),
+            (
+                r#""auto""#,
+                r#""photo_encoding": "gamma22","#,
+                "photo_encoding",
+            ),
+            (r#""auto""#, r#""photo_encoding": 1,"#, "photo_encoding"),
+            (
+                r#"{"chart": {"kind": "colorchecker24", "patches": [[0, 0, 4, 4]]}}"#,
+                "",
+                "exposure.chart.patches",
+            ),
+            (
+                r#"{"chart": {"patches": [{"rect": [0, 0, 2, 2], "srgb8": [1, 2]}]}, "value": 1}"#,
+                "",
+                "exactly one",
+            ),
+        ] {
+            let e = mk(exp, enc).unwrap_err().0;
+            assert!(e.contains(key), "{e} should name {key}");
+        }
+        // A patch outside the photo is named by the check against it.
+        let s = mk(&cc, "").unwrap();
+        let photo = Photo::from_linear(95, 10, vec![[0.1; 3]; 950]);
+        let e = s.check_against(&photo).unwrap_err().0;
+        assert!(
+            e.contains("exposure.chart.patches[23]") && e.contains("outside"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn bad_regions_are_named() {
         let reg = |r: &str| {
             parse(&format!(
