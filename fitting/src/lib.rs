@@ -8,6 +8,7 @@
 //! materials.
 
 pub mod binning;
+pub mod chart;
 pub mod compare;
 pub mod export;
 pub mod fit;
@@ -17,6 +18,7 @@ pub mod photo;
 pub mod physics;
 pub mod plan;
 pub mod plot;
+pub mod response;
 pub mod result;
 pub mod solver;
 pub mod spec;
