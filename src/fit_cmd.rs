@@ -165,7 +165,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let planned = bar.suspend(|| {
         crate::plan_cmd::explain_fit(args.explain.as_deref(), &spec, &photo, &physics)
     })?;
-    let (spec, physics): (&FitSpec, &dyn PixelPhysics) = planned
+    let (spec, model): (&FitSpec, &dyn PixelPhysics) = planned
         .as_ref()
         .map_or((&spec, &physics), |p| (p.spec(), p.physics()));
     let cpu0 = melanin_render::process_time::cpu_seconds();
@@ -182,7 +182,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let mut state: FitState = run_fit_with(
         spec,
         &photo,
-        physics,
+        model,
         SurrogateConfig::default(),
         opts,
         &mut |stage| bar.set_message(stage.to_string()),
@@ -196,21 +196,30 @@ pub fn run(args: Args) -> Result<(), CliError> {
         .zip(cpu0)
         .map(|(a, b)| a - b);
 
+    bar.set_message("strand re-render");
+    let t = Instant::now();
+    // The fibre model's own dual-scattering table (the fit's spec built it), not the plan's
+    // surrogate cut.
+    let rerenders = melanin_fitting::rerender::rerender_regions(&state, &photo, &physics.dual)
+        .map_err(CliError::failure)?;
+    times.push(("strand re-render".into(), t.elapsed().as_secs_f64()));
+
     bar.set_message("quality");
     let t = Instant::now();
-    let quality = melanin_fitting::compare::quality(&state, &photo);
+    let quality = melanin_fitting::compare::quality(&state, &photo).with_rerenders(&rerenders);
     times.push(("quality (Delta E00)".into(), t.elapsed().as_secs_f64()));
 
     let t = Instant::now();
     if let Some(p) = &args.compare {
         bar.set_message("compare image");
-        melanin_fitting::compare::write_compare(&state, &photo, p).map_err(CliError::failure)?;
+        melanin_fitting::compare::write_compare(&state, &photo, &rerenders, p)
+            .map_err(CliError::failure)?;
     }
     if let Some(p) = &args.plot {
         bar.set_message("plot");
         melanin_fitting::plot::write_plot(&state, p).map_err(CliError::failure)?;
     }
-    let doc = melanin_fitting::result::to_json(&state, quality);
+    let doc = melanin_fitting::result::to_json(&state, &quality);
     melanin_fitting::result::write_json(&doc, &args.output).map_err(CliError::failure)?;
     times.push(("write outputs".into(), t.elapsed().as_secs_f64()));
     bar.finish_and_clear();
@@ -229,16 +238,22 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }
     }
     out += &format!(
-        "exposure {:.4} ({}), light ({:.2}, {:.2}, {:.2}) ({}), Delta E00 mean {:.2}, p95 {:.2}\n",
+        "exposure {:.4} ({}), light ({:.2}, {:.2}, {:.2}) ({}), surrogate per-pixel Delta E00 mean {:.2}, p95 {:.2}\n",
         doc.exposure.value,
         doc.exposure.source,
         state.light_dir.x,
         state.light_dir.y,
         state.light_dir.z,
         state.light_source,
-        quality.delta_e00_mean,
-        quality.delta_e00_p95
+        quality.delta_e00_per_pixel_mean,
+        quality.delta_e00_per_pixel_p95
     );
+    for (reg, rr) in state.regions.iter().zip(&rerenders) {
+        out += &format!(
+            "region \"{}\": region-mean colour against the strand re-render Delta E00 {:.2}\n",
+            reg.name, rr.delta_e00_mean_colour
+        );
+    }
     if !state.random_starts.is_empty() {
         out += &starts_summary(&state);
     }

@@ -90,7 +90,7 @@ fn bundled_example_writes_fit_compare_and_curves() {
     for key in ["loss", "iterations", "seconds"] {
         assert!(v[key].is_number(), "{key}");
     }
-    assert!(v["quality"]["delta_e00_mean"].as_f64().unwrap() >= 0.0);
+    assert!(v["quality"]["delta_e00_per_pixel_mean"].as_f64().unwrap() >= 0.0);
     assert!(v["warnings"].is_array());
     // The fibre the fit used, every key present (the spec gives none: the default model).
     assert_eq!(v["fiber"]["model"], "marschner");

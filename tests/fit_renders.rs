@@ -336,7 +336,7 @@ fn cycles_renders_fit_in_every_format() {
                 reg.std_e[1],
                 reg.std_p[0],
                 reg.std_p[1],
-                q.delta_e00_mean
+                q.delta_e00_per_pixel_mean
             );
             assert!(
                 (x / 3.0 - 1.0).abs() < 0.01,

@@ -1175,7 +1175,7 @@ pub fn run_case(
         }
     };
     let quality = compare::quality(&state, &photo);
-    let doc = melanin_fitting::result::to_json(&state, quality);
+    let doc = melanin_fitting::result::to_json(&state, &quality);
     melanin_fitting::result::write_json(&doc, &dir.join("fit.json"))?;
 
     let mut failures = Vec::new();
@@ -1200,7 +1200,7 @@ pub fn run_case(
         failures,
         expected_failure: case.expected_failure.map(String::from),
         regions,
-        delta_e00_fit: quality.delta_e00_mean,
+        delta_e00_fit: quality.delta_e00_per_pixel_mean,
         delta_e00_rerender,
         render_seconds,
         fit_seconds: state.seconds,

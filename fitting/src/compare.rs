@@ -1,26 +1,56 @@
 //! Fit quality and the comparison image (`--compare OUT.png`).
 //!
-//! The re-render is the surrogate's per-pixel prediction with the fitted melanin, exposure,
-//! ambient and depth: each pixel's own strand angle and t, through the same tables the fit
-//! used (a smooth mean radiance, no strand texture). It is NOT a path-traced strand render
-//! (`melanin render SCENE --params FIT.json` does that for a strand model); the image label
-//! says so.
+//! Two comparisons of the fit with the photo:
+//! * **Region-mean colour against the strand re-render** (rerender.rs): the mean linear colour of
+//!   the region's photo pixels against that of the hair pixels of a strand render of the fit.
+//!   This is what the fitted melanin looks like as hair.
+//! * **Surrogate per-pixel**: the fitter's own pixel model (surrogate.rs) with the fitted
+//!   melanin, exposure, ambient and depth at each pixel's strand angle and t, through the same
+//!   tables the fit used (a smooth mean radiance, no strand texture), against the photo pixel
+//!   by pixel. Both images are first smoothed over the region with a Gaussian of
+//!   [`SMOOTH_SIGMA`] px, normalised by the smoothed mask, because single pixels are strand
+//!   texture and noise, which a mean-radiance model does not try to match.
 //!
-//! Colour difference: CIEDE2000 (the render crate's, palette) in CIELAB D65 of the linear values as they are in the
-//! photo (white = 1). Both the photo and the re-render are first smoothed over the region with a
-//! Gaussian of [`SMOOTH_SIGMA`] px, normalised by the smoothed mask, because single pixels are
-//! strand texture and noise, which a mean-radiance model does not try to match.
+//! Colour difference: CIEDE2000 (the render crate's, palette) in CIELAB D65 of the linear values
+//! as they are in the photo (white = 1).
+use crate::display::DisplayResponse;
 use crate::fit::FitState;
-use crate::photo::{linear_to_srgb, save_atomic, Photo};
+use crate::photo::{save_atomic, Photo};
+use crate::rerender::RegionRerender;
 
 /// Smoothing of both images before Delta E00, px.
 pub const SMOOTH_SIGMA: f64 = 2.0;
 
-/// Delta E00 statistics over the fitted pixels.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Delta E00 statistics of a fit.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Quality {
-    pub delta_e00_mean: f64,
-    pub delta_e00_p95: f64,
+    /// Surrogate per-pixel Delta E00 over all fitted pixels: mean and 95th percentile.
+    pub delta_e00_per_pixel_mean: f64,
+    pub delta_e00_per_pixel_p95: f64,
+    /// Per region, in the fit's order.
+    pub regions: Vec<RegionQuality>,
+}
+
+/// Delta E00 figures of one region.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RegionQuality {
+    /// Mean surrogate per-pixel Delta E00 over the region's pixels.
+    pub delta_e00_per_pixel_mean: f64,
+    /// Delta E00 between the region's mean photo colour and the mean colour of its strand
+    /// re-render's hair pixels; None until [`Quality::with_rerenders`] sets it.
+    pub delta_e00_mean_colour: Option<f64>,
+}
+
+impl Quality {
+    /// The quality with each region's mean-colour Delta E00 taken from its strand re-render.
+    pub fn with_rerenders(mut self, rerenders: &[RegionRerender]) -> Quality {
+        for rr in rerenders {
+            if let Some(q) = self.regions.get_mut(rr.region) {
+                q.delta_e00_mean_colour = Some(rr.delta_e00_mean_colour);
+            }
+        }
+        self
+    }
 }
 
 /// CIEDE2000 between two linear sRGB colours (negative values read as 0).
@@ -29,7 +59,8 @@ pub fn delta_e00(a: [f64; 3], b: [f64; 3]) -> f64 {
     melanin_render::image_io::delta_e00(pos(a), pos(b))
 }
 
-/// A region's photo, prediction and Delta E00 over its bounding box (row-major).
+/// A region's photo, surrogate prediction and per-pixel Delta E00 over its bounding box
+/// (row-major).
 pub struct RegionImages {
     pub rect: [usize; 4],
     pub mask: Vec<bool>,
@@ -89,17 +120,8 @@ fn blur_masked(img: &[[f64; 3]], mask: &[bool], w: usize, h: usize, sigma: f64) 
 
 /// The images of region r.
 pub fn region_images(state: &FitState, photo: &Photo, r: usize) -> RegionImages {
-    let g = &state.geometry[r];
     let w = photo.width;
-    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
-    for p in &g.pixels {
-        let (x, y) = (p.index as usize % w, p.index as usize / w);
-        x0 = x0.min(x);
-        y0 = y0.min(y);
-        x1 = x1.max(x);
-        y1 = y1.max(y);
-    }
-    let (rw, rh) = (x1 - x0 + 1, y1 - y0 + 1);
+    let [x0, y0, rw, rh] = crate::rerender::region_rect(state, r).unwrap_or([0, 0, 1, 1]);
     let mut mask = vec![false; rw * rh];
     let mut pred = vec![[0.0; 3]; rw * rh];
     for (idx, v) in state.predict_pixels(r) {
@@ -138,29 +160,42 @@ pub fn region_images(state: &FitState, photo: &Photo, r: usize) -> RegionImages 
     }
 }
 
-/// Delta E00 mean and 95th percentile over all fitted pixels.
+/// Surrogate per-pixel Delta E00 over all fitted pixels (mean and 95th percentile) and per
+/// region (mean); the regions' mean-colour figures are left unset (see
+/// [`Quality::with_rerenders`]).
 pub fn quality(state: &FitState, photo: &Photo) -> Quality {
     let mut all: Vec<f64> = Vec::new();
+    let mut regions = Vec::new();
     for r in 0..state.regions.len() {
-        all.extend(
-            region_images(state, photo, r)
-                .delta_e
-                .into_iter()
-                .filter(|v| v.is_finite()),
-        );
+        let v: Vec<f64> = region_images(state, photo, r)
+            .delta_e
+            .into_iter()
+            .filter(|v| v.is_finite())
+            .collect();
+        regions.push(RegionQuality {
+            delta_e00_per_pixel_mean: if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            },
+            delta_e00_mean_colour: None,
+        });
+        all.extend(v);
     }
     if all.is_empty() {
         return Quality {
-            delta_e00_mean: f64::NAN,
-            delta_e00_p95: f64::NAN,
+            delta_e00_per_pixel_mean: f64::NAN,
+            delta_e00_per_pixel_p95: f64::NAN,
+            regions,
         };
     }
     all.sort_by(|a, b| a.total_cmp(b));
     let mean = all.iter().sum::<f64>() / all.len() as f64;
     let p95 = all[((all.len() as f64 * 0.95) as usize).min(all.len() - 1)];
     Quality {
-        delta_e00_mean: mean,
-        delta_e00_p95: p95,
+        delta_e00_per_pixel_mean: mean,
+        delta_e00_per_pixel_p95: p95,
+        regions,
     }
 }
 
@@ -182,40 +217,50 @@ pub fn heat(v: f64, max: f64) -> [u8; 3] {
     [0, 1, 2].map(|c| ((STOPS[i][c] * (1.0 - f) + STOPS[i + 1][c] * f) * 255.0).round() as u8)
 }
 
-/// Writes the comparison image: one row per region, photo crop | re-render | Delta E00 map.
-pub fn write_compare(
-    state: &FitState,
-    photo: &Photo,
-    path: &std::path::Path,
-) -> Result<(), String> {
-    use plotters::prelude::*;
-    crate::plot::register_font()?;
-    let regions: Vec<RegionImages> = (0..state.regions.len())
-        .map(|r| region_images(state, photo, r))
-        .collect();
-    // Each panel scaled to a common height (nearest neighbour: keeps the strands visible).
-    let panel_h = 260usize;
-    let scale: Vec<f64> = regions
+/// Height of every panel of the comparison image, px.
+pub const PANEL_H: usize = 260;
+/// Widest panel, px (a wide region is scaled down to it).
+pub const PANEL_MAX_W: usize = 420;
+/// Narrowest column (room for its label), px.
+pub const MIN_COLUMN: usize = 250;
+/// Margin around and between panels, the label band above each row, and the footer, px.
+pub const MARGIN: usize = 12;
+pub const LABEL_H: usize = 34;
+pub const FOOTER: usize = 80;
+/// Columns per region: photo, strand re-render, mean-colour patches, surrogate per-pixel map.
+pub const COLUMNS: usize = 4;
+/// Side of each mean-colour patch, px.
+const PATCH: usize = 110;
+/// Upper end of the heat map's scale, Delta E00.
+const DE_MAX: f64 = 10.0;
+
+/// Display scale and size of a region's panels: (scale, width, height), the photo box fitted
+/// into [`PANEL_MAX_W`] x [`PANEL_H`].
+fn panel_size(rect: [usize; 4]) -> (f64, usize, usize) {
+    let s = (PANEL_H as f64 / rect[3] as f64).min(PANEL_MAX_W as f64 / rect[2] as f64);
+    let w = ((rect[2] as f64 * s).round() as usize).max(1);
+    let h = ((rect[3] as f64 * s).round() as usize).max(1);
+    (s, w, h)
+}
+
+/// Size (width, height) in pixels of the comparison image of regions with these bounding
+/// boxes: one row per region of [`COLUMNS`] columns, each as wide as the widest panel (at least
+/// [`MIN_COLUMN`]), [`MARGIN`]s around and between them, a [`LABEL_H`] label band above each
+/// row and a [`FOOTER`] below.
+pub fn compare_size(rects: &[[usize; 4]]) -> (usize, usize) {
+    let col = rects
         .iter()
-        .map(|ri| (panel_h as f64 / ri.rect[3] as f64).min(420.0 / ri.rect[2] as f64))
-        .collect();
-    let pw: Vec<usize> = regions
-        .iter()
-        .zip(&scale)
-        .map(|(ri, s)| ((ri.rect[2] as f64 * s).round() as usize).max(1))
-        .collect();
-    let ph_: Vec<usize> = regions
-        .iter()
-        .zip(&scale)
-        .map(|(ri, s)| ((ri.rect[3] as f64 * s).round() as usize).max(1))
-        .collect();
-    let (margin, label_h, footer) = (12usize, 34usize, 62usize);
-    // Column width: the panel, but at least wide enough for its label.
-    let cw: Vec<usize> = pw.iter().map(|&w| w.max(250)).collect();
-    let width = (cw.iter().max().copied().unwrap_or(250) * 3 + margin * 4).max(760);
-    let height = regions.len() * (panel_h + label_h + margin) + margin + footer;
-    // Display gain, the same for photo and re-render: bright renders are shown as they are,
-    // dim ones brightened so the hair is visible (the label gives the gain).
+        .map(|&r| panel_size(r).1)
+        .fold(MIN_COLUMN, usize::max);
+    (
+        col * COLUMNS + MARGIN * (COLUMNS + 1),
+        rects.len() * (PANEL_H + LABEL_H + MARGIN) + MARGIN + FOOTER,
+    )
+}
+
+/// One display gain for the photo, the re-render and the patches: bright photos are shown as
+/// they are, dim ones brightened so the hair is visible (the footer gives the gain).
+fn display_gain(regions: &[RegionImages]) -> f64 {
     let mut lum: Vec<f64> = regions
         .iter()
         .flat_map(|ri| {
@@ -232,14 +277,46 @@ pub fn write_compare(
         .copied()
         .unwrap_or(1.0)
         .max(1e-6);
-    let gain = if p99 > 1.0 {
+    if p99 > 1.0 {
         1.0 / p99
     } else if p99 < 0.3 {
         (0.6 / p99).min(16.0)
     } else {
         1.0
-    };
-    let de_max = 10.0;
+    }
+}
+
+/// Writes the comparison image (atomically): one row per region with the photo crop, its strand
+/// re-render (`rerenders`, one per region in the fit's order, from rerender.rs), the region-mean
+/// colours of the photo and of the re-render's hair pixels as two patches labelled with their
+/// Delta E00, and the surrogate per-pixel Delta E00 map. Colours go through the display gain,
+/// then the fit's display response ([`DisplayResponse::for_fit`]).
+pub fn write_compare(
+    state: &FitState,
+    photo: &Photo,
+    rerenders: &[RegionRerender],
+    path: &std::path::Path,
+) -> Result<(), String> {
+    use plotters::prelude::*;
+    crate::plot::register_font()?;
+    if rerenders.len() != state.regions.len()
+        || rerenders.iter().enumerate().any(|(i, rr)| rr.region != i)
+    {
+        return Err(format!(
+            "compare image: {} re-renders for {} regions",
+            rerenders.len(),
+            state.regions.len()
+        ));
+    }
+    let regions: Vec<RegionImages> = (0..state.regions.len())
+        .map(|r| region_images(state, photo, r))
+        .collect();
+    let rects: Vec<[usize; 4]> = regions.iter().map(|ri| ri.rect).collect();
+    let (width, height) = compare_size(&rects);
+    let col = (width - MARGIN * (COLUMNS + 1)) / COLUMNS;
+    let gain = display_gain(&regions);
+    let response = DisplayResponse::for_fit(state);
+    let show = |v: [f64; 3]| response.encode8(v.map(|c| c * gain));
     let mut buf = vec![255u8; width * height * 3];
     let mut put = |x: usize, y: usize, c: [u8; 3]| {
         if x < width && y < height {
@@ -247,23 +324,29 @@ pub fn write_compare(
             buf[i..i + 3].copy_from_slice(&c);
         }
     };
-    let srgb = |v: [f64; 3]| v.map(|c| (linear_to_srgb(c * gain) * 255.0).round() as u8);
-    for (k, ri) in regions.iter().enumerate() {
-        let oy = margin + k * (panel_h + label_h + margin) + label_h;
-        for panel in 0..3 {
-            let ox = margin + panel * (cw[k] + margin);
-            for y in 0..ph_[k] {
-                for x in 0..pw[k] {
-                    let sx = ((x as f64 / scale[k]) as usize).min(ri.rect[2] - 1);
-                    let sy = ((y as f64 / scale[k]) as usize).min(ri.rect[3] - 1);
-                    let i = sy * ri.rect[2] + sx;
-                    let c = match panel {
-                        0 => srgb(ri.photo[i]),
-                        1 if ri.mask[i] => srgb(ri.predicted[i]),
-                        1 => [40, 40, 40],
-                        _ => heat(ri.delta_e[i], de_max),
-                    };
-                    put(ox + x, oy + y, c);
+    for (k, (ri, rr)) in regions.iter().zip(rerenders).enumerate() {
+        let oy = MARGIN + k * (PANEL_H + LABEL_H + MARGIN) + LABEL_H;
+        let (s, pw, ph) = panel_size(ri.rect);
+        let ox = |panel: usize| MARGIN + panel * (col + MARGIN);
+        // Nearest neighbour throughout: keeps the strands visible.
+        for y in 0..ph {
+            for x in 0..pw {
+                let sx = ((x as f64 / s) as usize).min(ri.rect[2] - 1);
+                let sy = ((y as f64 / s) as usize).min(ri.rect[3] - 1);
+                let i = sy * ri.rect[2] + sx;
+                put(ox(0) + x, oy + y, show(ri.photo[i]));
+                put(ox(3) + x, oy + y, heat(ri.delta_e[i], DE_MAX));
+                let rx = (x * rr.width / pw).min(rr.width - 1);
+                let ry = (y * rr.height / ph).min(rr.height - 1);
+                put(ox(1) + x, oy + y, show(rr.pixels[ry * rr.width + rx]));
+            }
+        }
+        for (j, c) in [rr.photo_mean, rr.rerender_mean].into_iter().enumerate() {
+            let c = show(c.map(|v| if v.is_finite() { v } else { 0.0 }));
+            let px0 = ox(2) + j * (PATCH + MARGIN);
+            for y in 0..PATCH {
+                for x in 0..PATCH {
+                    put(px0 + x, oy + 22 + y, c);
                 }
             }
         }
@@ -272,58 +355,77 @@ pub fn write_compare(
         let root =
             BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
         let style = ("sans-serif", 15).into_font().color(&BLACK);
-        for (k, reg) in state.regions.iter().enumerate() {
-            let oy = (margin + k * (panel_h + label_h + margin)) as i32;
-            let mean_de: f64 = {
-                let v: Vec<f64> = regions[k]
-                    .delta_e
-                    .iter()
-                    .copied()
-                    .filter(|v| v.is_finite())
-                    .collect();
-                v.iter().sum::<f64>() / v.len().max(1) as f64
-            };
-            let labels = [
-                format!("{}: photo", reg.name),
-                "re-render (fitted pixel model)".to_string(),
-                format!("Delta E00, mean {:.1} (0-{de_max:.0})", mean_de),
-            ];
-            for (panel, text) in labels.iter().enumerate() {
-                let ox = (margin + panel * (cw[k] + margin)) as i32;
-                root.draw(&Text::new(text.clone(), (ox, oy + 8), style.clone()))
-                    .map_err(|e| e.to_string())?;
-            }
+        let small = ("sans-serif", 12).into_font().color(&BLACK);
+        let text = |t: String, x: usize, y: usize, st: &TextStyle| {
+            root.draw(&Text::new(t, (x as i32, y as i32), st.clone()))
+                .map_err(|e| e.to_string())
+        };
+        for (k, (reg, rr)) in state.regions.iter().zip(rerenders).enumerate() {
+            let oy = MARGIN + k * (PANEL_H + LABEL_H + MARGIN);
+            let ox = |panel: usize| MARGIN + panel * (col + MARGIN);
+            let per_pixel: Vec<f64> = regions[k]
+                .delta_e
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .collect();
+            let mean_de = per_pixel.iter().sum::<f64>() / per_pixel.len().max(1) as f64;
+            text(format!("{}: photo", reg.name), ox(0), oy + 8, &style)?;
+            text(
+                format!("strand re-render ({} strands)", rr.strands),
+                ox(1),
+                oy + 8,
+                &style,
+            )?;
+            text(
+                format!("region means: Delta E00 {:.1}", rr.delta_e00_mean_colour),
+                ox(2),
+                oy + 8,
+                &style,
+            )?;
+            text(
+                format!("surrogate per-pixel, mean {mean_de:.1}"),
+                ox(3),
+                oy + 8,
+                &style,
+            )?;
+            let py = oy + LABEL_H + 22 + PATCH + 6;
+            text("photo".into(), ox(2), py, &small)?;
+            text("re-render".into(), ox(2) + PATCH + MARGIN, py, &small)?;
         }
-        let fy = (height - footer + 8) as i32;
+        let fy = height - FOOTER + 8;
         let notes = [
-            format!("display gain x{gain:.2} (photo and re-render alike); Delta E00 after {SMOOTH_SIGMA} px smoothing of both"),
-            "re-render = the surrogate's per-pixel mean radiance with the fitted melanin (no strand texture), not a strand render".to_string(),
+            format!(
+                "display gain x{gain:.2}, the same for photo, re-render and patches; region means over the photo's region pixels and the re-render's hair pixels"
+            ),
+            format!(
+                "strand re-render: dual integrator, {} spp, the fitted melanin curves, fibre model, light, ambient and exposure (R-lobe scale {:.2} not applied)",
+                crate::rerender::SPP,
+                state.physical.specular
+            ),
+            format!(
+                "surrogate per-pixel: the fitter's pixel model (mean radiance, no strand texture), Delta E00 after {SMOOTH_SIGMA} px smoothing of both"
+            ),
         ];
         for (i, note) in notes.into_iter().enumerate() {
-            root.draw(&Text::new(
-                note,
-                (margin as i32, fy + 15 * i as i32),
-                ("sans-serif", 12).into_font().color(&BLACK),
-            ))
-            .map_err(|e| e.to_string())?;
+            text(note, MARGIN, fy + 15 * i, &small)?;
         }
         // Colour bar of the heat map.
-        let bx = margin as i32;
-        let by = fy + 34;
+        let (bx, by) = (MARGIN as i32, (fy + 50) as i32);
         for i in 0..200 {
-            let c = heat(i as f64 / 199.0 * de_max, de_max);
+            let c = heat(i as f64 / 199.0 * DE_MAX, DE_MAX);
             root.draw(&Rectangle::new(
                 [(bx + i, by), (bx + i + 1, by + 10)],
                 RGBColor(c[0], c[1], c[2]).filled(),
             ))
             .map_err(|e| e.to_string())?;
         }
-        root.draw(&Text::new(
-            format!("0 .. {de_max:.0} Delta E00"),
-            (bx + 210, by - 2),
-            ("sans-serif", 12).into_font().color(&BLACK),
-        ))
-        .map_err(|e| e.to_string())?;
+        text(
+            format!("0 .. {DE_MAX:.0} surrogate per-pixel Delta E00"),
+            MARGIN + 210,
+            fy + 48,
+            &small,
+        )?;
         root.present().map_err(|e| e.to_string())?;
     }
     let img = image::RgbImage::from_raw(width as u32, height as u32, buf)

@@ -9,6 +9,7 @@
 
 pub mod binning;
 pub mod compare;
+pub mod display;
 pub mod export;
 pub mod fit;
 pub mod objective;
@@ -17,6 +18,7 @@ pub mod photo;
 pub mod physics;
 pub mod plan;
 pub mod plot;
+pub mod rerender;
 pub mod result;
 pub mod solver;
 pub mod spec;

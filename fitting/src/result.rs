@@ -21,7 +21,10 @@
 //!   "ambient": a, "ambient_fit": {"source": "given" | "fitted", "log_std": s}, "depth": D,
 //!   "specular": k,
 //!   "loss": L, "iterations": N, "seconds": S,
-//!   "quality": {"delta_e00_mean": m, "delta_e00_p95": p},
+//!   "quality": {
+//!     "delta_e00_per_pixel_mean": m, "delta_e00_per_pixel_p95": p,
+//!     "regions": {"NAME": {"delta_e00_mean_colour": d, "delta_e00_per_pixel_mean": m}}
+//!   },
 //!   "fiber": {"model": "chiang" | "marschner", ...},             the fibre model fitted with
 //!   "warnings": ["...", ...]
 //! }
@@ -100,10 +103,21 @@ pub struct LightJson {
     pub source: &'static str,
 }
 
+/// Delta E00 of the fit against the photo (compare.rs).
 #[derive(Serialize)]
 pub struct QualityJson {
-    pub delta_e00_mean: f64,
-    pub delta_e00_p95: f64,
+    /// Surrogate per-pixel Delta E00 over all fitted pixels: mean and 95th percentile.
+    pub delta_e00_per_pixel_mean: f64,
+    pub delta_e00_per_pixel_p95: f64,
+    pub regions: BTreeMap<String, RegionQualityJson>,
+}
+
+#[derive(Serialize)]
+pub struct RegionQualityJson {
+    /// Region-mean colour, photo against the strand re-render (absent when not re-rendered).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delta_e00_mean_colour: Option<f64>,
+    pub delta_e00_per_pixel_mean: f64,
 }
 
 /// How the ambient level was known: given by the spec, or fitted (with the std of its log).
@@ -167,7 +181,7 @@ fn round_numbers(v: serde_json::Value) -> serde_json::Value {
 }
 
 /// The JSON document of a fit.
-pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
+pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
     let mut regions = BTreeMap::new();
     for (ri, reg) in state.regions.iter().enumerate() {
         let bins = state
@@ -261,8 +275,22 @@ pub fn to_json(state: &FitState, quality: Quality) -> FitJson {
         iterations: state.iterations,
         seconds: r6(state.seconds),
         quality: QualityJson {
-            delta_e00_mean: r6(quality.delta_e00_mean),
-            delta_e00_p95: r6(quality.delta_e00_p95),
+            delta_e00_per_pixel_mean: r6(quality.delta_e00_per_pixel_mean),
+            delta_e00_per_pixel_p95: r6(quality.delta_e00_per_pixel_p95),
+            regions: state
+                .regions
+                .iter()
+                .zip(&quality.regions)
+                .map(|(reg, q)| {
+                    (
+                        reg.name.clone(),
+                        RegionQualityJson {
+                            delta_e00_mean_colour: q.delta_e00_mean_colour.map(r6),
+                            delta_e00_per_pixel_mean: r6(q.delta_e00_per_pixel_mean),
+                        },
+                    )
+                })
+                .collect(),
         },
         fiber: crate::physics::RenderPhysics::params_from_spec(state.spec.fiber.as_ref())
             .ok()
