@@ -95,10 +95,122 @@ fn bundled_example_writes_fit_compare_and_curves() {
     // The fibre the fit used, every key present (the spec gives none: the default model).
     assert_eq!(v["fiber"]["model"], "marschner");
     assert_eq!(v["fiber"]["eta"], 1.55);
-    for png in [&cmp, &plot] {
-        let img = image::open(png).expect("a readable PNG");
-        assert!(img.width() > 300 && img.height() > 200);
-    }
+    // The region-mean colour of the strand re-render matches the photo's (measured 0.24; the
+    // bound on the re-render itself is tested in tests/fit_rerender.rs).
+    let q = &v["quality"]["regions"]["swatch"];
+    let de = q["delta_e00_mean_colour"].as_f64().unwrap();
+    assert!((0.0..1.0).contains(&de), "{q}");
+    assert!(
+        q["delta_e00_per_pixel_mean"].as_f64().unwrap() >= 0.0,
+        "{q}"
+    );
+    let img = image::open(&plot).expect("a readable PNG");
+    assert!(img.width() > 300 && img.height() > 200);
+    compare_layout(&cmp);
+}
+
+/// The example's comparison image: one row (one region) of four columns, each the narrowest
+/// column since the region's panel (112 x 256 px scaled to the panel height) is narrower; the
+/// strand re-render shows strand texture like the photo's, and the two mean-colour patches
+/// agree.
+fn compare_layout(cmp: &Path) {
+    use melanin_fitting::compare::{COLUMNS, FOOTER, LABEL_H, MARGIN, MIN_COLUMN, PANEL_H};
+    let img = image::open(cmp).expect("a readable PNG").to_rgb8();
+    assert_eq!(COLUMNS, 4);
+    assert_eq!(
+        (img.width() as usize, img.height() as usize),
+        (
+            COLUMNS * MIN_COLUMN + (COLUMNS + 1) * MARGIN,
+            PANEL_H + LABEL_H + 2 * MARGIN + FOOTER
+        )
+    );
+    // Grey levels of a panel's pixels: the panels start MARGIN + LABEL_H from the top, column
+    // c at MARGIN + c (MIN_COLUMN + MARGIN); the region's panel is 114 x 260 px.
+    let panel = |c: usize| -> Vec<f64> {
+        let x0 = MARGIN + c * (MIN_COLUMN + MARGIN);
+        let y0 = MARGIN + LABEL_H;
+        let mut v = Vec::new();
+        for y in y0..y0 + PANEL_H {
+            for x in x0..x0 + 114 {
+                let p = img.get_pixel(x as u32, y as u32).0;
+                v.push((p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0);
+            }
+        }
+        v
+    };
+    let stats = |v: &[f64]| {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        (m, sd)
+    };
+    let (photo, rerender) = (stats(&panel(0)), stats(&panel(1)));
+    eprintln!("grey mean / std: photo {photo:?}, re-render {rerender:?}");
+    assert!(
+        (photo.0 - rerender.0).abs() < 10.0 && rerender.1 > 0.5 * photo.1,
+        "grey mean / std: photo {photo:?}, re-render {rerender:?}"
+    );
+    // The patches: 110 px squares 22 px below the panels' top in column 2.
+    let x0 = MARGIN + 2 * (MIN_COLUMN + MARGIN);
+    let y = (MARGIN + LABEL_H + 22 + 55) as u32;
+    let a = img.get_pixel((x0 + 55) as u32, y).0;
+    let b = img.get_pixel((x0 + 110 + MARGIN + 55) as u32, y).0;
+    assert!(
+        a.iter().zip(&b).all(|(p, q)| p.abs_diff(*q) <= 4) && a != [255; 3],
+        "patches {a:?} {b:?}"
+    );
+}
+
+#[test]
+fn an_unwritable_compare_exits_1_and_writes_nothing() {
+    let dir = tmp("unwritable_compare");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fit = dir.join("FIT.json");
+    // A compare image in a folder that does not exist.
+    let missing = dir.join("no_such_dir").join("compare.png");
+    let o = melanin(&[
+        "fit",
+        &repo("data/fit_example.json"),
+        "-o",
+        fit.to_str().unwrap(),
+        "--compare",
+        missing.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("compare.png"), "{}", stderr(&o));
+    assert!(!dir.join("no_such_dir").exists());
+    assert!(
+        !fit.exists(),
+        "FIT.json was written although the run failed"
+    );
+    // A compare image whose path is a folder: the rename fails, no temporary is left beside it.
+    let folder = dir.join("a_folder.png");
+    std::fs::create_dir_all(&folder).unwrap();
+    let o = melanin(&[
+        "fit",
+        &repo("data/fit_example.json"),
+        "-o",
+        fit.to_str().unwrap(),
+        "--compare",
+        folder.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        !fit.exists(),
+        "FIT.json was written although the run failed"
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        vec![std::ffi::OsString::from("a_folder.png")],
+        "{left:?}"
+    );
+    assert_eq!(std::fs::read_dir(&folder).unwrap().count(), 0);
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
