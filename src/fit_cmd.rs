@@ -58,7 +58,8 @@ pub struct Args {
     #[arg(long, value_name = "K", default_value_t = 1)]
     knots: usize,
 
-    /// Also write the comparison image (photo | re-render | Delta E00 per region).
+    /// Also write the comparison image (per region: photo | strand re-render | region-mean
+    /// colours with their Delta E00 | surrogate per-pixel Delta E00).
     #[arg(long, value_name = "OUT.png")]
     compare: Option<PathBuf>,
 

@@ -4,8 +4,9 @@
 //! exposure -> [`orientation`] of the strands in the image -> [`surrogate`] tables of the forward
 //! model (Marschner 2003 + Zinke 2008 of melanin-render) per pixel geometry -> [`objective`] over
 //! crop means -> [`solver`] (argmin) -> [`uncertainty`] -> [`result`] (`melanin-fit/1` JSON),
-//! [`compare`] and [`plot`] images; [`export`] turns a result into Blender, pbrt-v4 and Mitsuba 3
-//! materials.
+//! [`rerender`] (the fit drawn as strands by melanin-render), [`compare`] (through the
+//! [`display`] response) and [`plot`] images; [`export`] turns a result into Blender, pbrt-v4
+//! and Mitsuba 3 materials.
 
 pub mod binning;
 pub mod compare;
