@@ -201,8 +201,18 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let t = Instant::now();
     // The fibre model's own dual-scattering table (the fit's spec built it), not the plan's
     // surrogate cut.
-    let rerenders = melanin_fitting::rerender::rerender_regions(&state, &photo, &physics.dual)
-        .map_err(CliError::failure)?;
+    // A fit whose re-render fails is still a fit: it is written with a warning and without the
+    // mean-colour figures; only the comparison image needs the re-render.
+    let (rerenders, rerender_error) =
+        match melanin_fitting::rerender::rerender_regions(&state, &photo, &physics.dual) {
+            Ok(v) => (v, None),
+            Err(e) => {
+                state.warnings.push(format!(
+                    "no re-render: {e}; quality has no mean-colour figures"
+                ));
+                (Vec::new(), Some(e))
+            }
+        };
     times.push(("strand re-render".into(), t.elapsed().as_secs_f64()));
 
     bar.set_message("quality");
@@ -213,6 +223,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let t = Instant::now();
     if let Some(p) = &args.compare {
         bar.set_message("compare image");
+        if let Some(e) = &rerender_error {
+            return Err(CliError::failure(format!(
+                "{}: the comparison image needs the strand re-render, which failed: {e}",
+                p.display()
+            )));
+        }
         melanin_fitting::compare::write_compare(&state, &photo, &rerenders, p)
             .map_err(CliError::failure)?;
     }

@@ -399,3 +399,77 @@ fn mean(it: impl Iterator<Item = [f64; 3]>) -> Option<[f64; 3]> {
     }
     (n > 0).then(|| s.map(|v| v / n as f64))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eval(c: &Curve, t: f64) -> f64 {
+        match c {
+            Curve::Constant(v) => *v,
+            Curve::Linear(k) => {
+                let i = k.iter().rposition(|p| p.0 <= t).unwrap_or(0);
+                if i + 1 >= k.len() {
+                    return k[k.len() - 1].1;
+                }
+                let (a, b) = (k[i], k[i + 1]);
+                a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0)
+            }
+            Curve::MonotoneCubic(_) => unreachable!("strand curves are linear"),
+        }
+    }
+
+    #[test]
+    fn strand_curve_is_the_fitted_curve_in_the_strands_own_t() {
+        let values = [0.3, 0.1, 0.2];
+        // The strands start before the root (t_fit = -0.25 at their root) and end past the tip
+        // (t_fit = 1.25): the fit's curve, held at its end values beyond [0, 1].
+        let (a, b) = (-0.25, 1.5);
+        let c = strand_curve(&values, a, b, "rho_e").unwrap();
+        for i in 0..=40 {
+            let t = i as f64 / 40.0;
+            let want = curve(&values, a + b * t);
+            assert!(
+                (eval(&c, t) - want).abs() < 1e-12,
+                "t {t}: {} vs {want}",
+                eval(&c, t)
+            );
+        }
+        // With strands from root to tip the knots are the fit's own.
+        match strand_curve(&values, 0.0, 1.0, "rho_e").unwrap() {
+            Curve::Linear(k) => {
+                let want = [(0.0, 0.3), (0.5, 0.1), (1.0, 0.2)];
+                assert_eq!(k.len(), 3, "{k:?}");
+                for (p, q) in k.iter().zip(want) {
+                    assert!(
+                        (p.0 - q.0).abs() < 1e-12 && (p.1 - q.1).abs() < 1e-9,
+                        "{k:?}"
+                    );
+                }
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(
+            strand_curve(&[0.4], a, b, "rho_e").unwrap(),
+            Curve::Constant(0.4)
+        );
+        // Strands across root -> tip (b = 0) carry one value, the curve's at t = a.
+        match strand_curve(&values, 0.5, 0.0, "rho_e").unwrap() {
+            Curve::Linear(k) => assert!(k.iter().all(|p| (p.1 - 0.1).abs() < 1e-12), "{k:?}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn strand_curve_refuses_non_finite_values() {
+        let e = strand_curve(&[0.1, f64::NAN], 0.0, 1.0, "rho_p").unwrap_err();
+        assert!(e.contains("rho_p"), "{e}");
+        assert!(strand_curve(&[], 0.0, 1.0, "rho_e").is_err());
+        assert!(strand_curve(&[0.1, 0.2], f64::INFINITY, 1.0, "rho_e").is_err());
+        // Values outside [0, 1] (the solver's map keeps them inside) are clamped, not refused.
+        assert_eq!(
+            strand_curve(&[1.5], 0.0, 1.0, "rho_e").unwrap(),
+            Curve::Constant(1.0)
+        );
+    }
+}
