@@ -93,9 +93,9 @@ fn bundled_example_writes_fit_compare_and_curves() {
     assert!(v["quality"]["delta_e00_per_pixel_mean"].as_f64().unwrap() >= 0.0);
     assert!(v["warnings"].is_array());
     // The fibre the fit used, every key present (the spec gives none: the default model).
-    assert_eq!(v["fiber"]["model"], "marschner");
+    assert_eq!(v["fiber"]["model"], "chiang");
     assert_eq!(v["fiber"]["eta"], 1.55);
-    // The region-mean colour of the strand re-render matches the photo's (measured 0.24; the
+    // The region-mean colour of the strand re-render matches the photo's (measured 0.52; the
     // bound on the re-render itself is tested in tests/fit_rerender.rs).
     let q = &v["quality"]["regions"]["swatch"];
     let de = q["delta_e00_mean_colour"].as_f64().unwrap();

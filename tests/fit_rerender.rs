@@ -10,7 +10,7 @@ use melanin_fitting::spec::FitSpec;
 use melanin_fitting::surrogate::SurrogateConfig;
 use std::path::Path;
 
-/// Largest region-mean Delta E00 of the re-render on the example (measured 0.24).
+/// Largest region-mean Delta E00 of the re-render on the example (measured 0.52).
 const MATCH_BOUND: f64 = 1.0;
 
 fn example_fit() -> (FitState, Photo, RenderPhysics) {
