@@ -4,12 +4,14 @@
 //! exposure -> [`orientation`] of the strands in the image -> [`surrogate`] tables of the forward
 //! model (Marschner 2003 + Zinke 2008 of melanin-render) per pixel geometry -> [`objective`] over
 //! crop means -> [`solver`] (argmin) -> [`uncertainty`] -> [`result`] (`melanin-fit/1` JSON),
-//! [`compare`] and [`plot`] images; [`export`] turns a result into Blender, pbrt-v4 and Mitsuba 3
-//! materials.
+//! [`rerender`] (the fit drawn as strands by melanin-render), [`compare`] (through the
+//! [`display`] response) and [`plot`] images; [`export`] turns a result into Blender, pbrt-v4
+//! and Mitsuba 3 materials.
 
 pub mod binning;
 pub mod chart;
 pub mod compare;
+pub mod display;
 pub mod export;
 pub mod fit;
 pub mod objective;
@@ -18,6 +20,7 @@ pub mod photo;
 pub mod physics;
 pub mod plan;
 pub mod plot;
+pub mod rerender;
 pub mod response;
 pub mod result;
 pub mod solver;
