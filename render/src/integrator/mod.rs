@@ -2,8 +2,7 @@
 //! reference is [`path`]).
 //!
 //! Every camera sample that meets a fibre is shaded with the frame of the closest point of the
-//! fibre's axis (the Marschner model is a far-field model, averaged over the fibre's width),
-//! with the view direction wo toward the camera, the strand's tangent u (root -> tip) and the
+//! fibre's axis, with the view direction wo toward the camera, the strand's tangent u (root -> tip) and the
 //! absorption sigma_a of the strand at the hit's t. Shadow rays, fibre counts and the ambient
 //! visibility start at the surface point the camera ray entered, with the fibre's own tube
 //! excluded (`Bvh::self_exclusion`), as Cycles does: the axis point of a strand in an
@@ -11,9 +10,14 @@
 //!
 //! * `dual` (Zinke et al. 2008): for each directional light, the number n of fibres between the
 //!   shading point and the light, then `DualScattering::shade_rgb(wi, wo, u, sigma_a, n)`, times
-//!   the light's irradiance. n is counted exactly by a shadow ray through the BVH (default,
+//!   the light's irradiance. For a fibre model that shades per offset (Chiang's), the direct
+//!   single scattering is evaluated at the sample's own offset h across the fibre (from the
+//!   surface normal at the hit, as the path tracer's first vertex) and the rest of the response
+//!   in the far field (`DualScattering::shade_rgb_with_single`); Marschner's model is far-field
+//!   throughout. n is counted exactly by a shadow ray through the BVH (default,
 //!   `FibreCount::Rays`) or read from a density grid (`FibreCount::Grid`).
-//! * `single`: the Marschner lobes only, L = E S cos(theta_i) where the light is unoccluded.
+//! * `single`: the fibre's lobes only, L = E S cos(theta_i) where the light is unoccluded (at
+//!   the hit's h for a per-offset model).
 //! * both: the ambient environment (uniform radiance L_env) through `ambient` below.
 //! * both: a pixel's camera samples are traced first and their hits grouped by fibre element
 //!   (strand, segment), each group represented by its hit nearest the centroid of the group's
