@@ -500,6 +500,7 @@ fn bench_case(name: &'static str, what: &'static str, rho: (f64, f64), quick: bo
         size: if quick { 96 } else { 192 },
         spp: 16,
         expected_failure: None,
+        photo_like: None,
     }
 }
 

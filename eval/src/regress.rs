@@ -135,6 +135,54 @@ pub enum ExposureKind {
     Auto,
 }
 
+/// The tone curve a photo-like case's 8-bit file is encoded with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Tone {
+    /// The sRGB transfer curve (what the fitter assumes without a chart).
+    Srgb,
+    /// A Filmic-like S-curve in log space ([`filmic`]): a camera's or Blender's view transform.
+    Filmic,
+}
+
+/// Photographic conditions of a case, as a photo has them and a toolkit render does not: an
+/// environment besides the key light, a tone curve, an exposure offset, a white balance and a
+/// colour chart in frame or none.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PhotoLike {
+    /// The environment: [`SKY_DIRECTIONS`] directional lights over the upper half of the
+    /// camera's half-space, each of this irradiance as a fraction of the key light's (the
+    /// uniform ambient of the case stays as well). The fitter knows neither.
+    pub sky: f64,
+    pub tone: Tone,
+    /// Exposure offset in stops applied to the photo (the spec's exposure does not know it).
+    pub ev: f64,
+    /// Per-channel factor of the camera's white balance (green 1).
+    pub white_balance: [f64; 3],
+    /// A 24-patch ColorChecker in frame, given to the fitter as `exposure.chart` with
+    /// `photo_encoding` "chart"; without it the spec's exposure is "auto" (no reference).
+    pub chart: bool,
+}
+
+/// Directions of a photo-like case's environment lights, camera space (x right, y up, z toward
+/// the camera): a sky brighter above.
+pub const SKY_DIRECTIONS: [[f64; 3]; 5] = [
+    [0.0, 0.95, 0.3],
+    [-0.7, 0.6, 0.4],
+    [0.7, 0.6, 0.4],
+    [0.0, 0.55, 0.85],
+    [0.0, 0.15, 1.0],
+];
+
+/// A Filmic-like display curve: a smoothstep in log2 of the linear value over 12 stops around
+/// mid grey (-7 to +5 stops from 0.18), monotone, 0 below and 1 above; 0.18 maps to 0.624.
+pub fn filmic(linear: f64) -> f64 {
+    if !(linear > 0.0) {
+        return 0.0;
+    }
+    let t = (((linear / 0.18).log2() + 7.0) / 12.0).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
 /// One regression case.
 #[derive(Clone, Debug)]
 pub struct Case {
@@ -170,6 +218,8 @@ pub struct Case {
     /// Documented, reviewed reason why this case is known to fail; it is still
     /// run and reported but does not fail the suite.
     pub expected_failure: Option<&'static str>,
+    /// Photographic conditions (None: a clean toolkit render).
+    pub photo_like: Option<PhotoLike>,
 }
 
 fn region(name: &str, e: Curve, p: Curve, jitter: f64) -> RegionMelanin {
@@ -209,6 +259,19 @@ fn base(name: &'static str, what: &'static str, regions: Vec<RegionMelanin>, ful
         size: if full { 256 } else { 128 },
         spp: if full { 16 } else { 4 },
         expected_failure: None,
+        photo_like: None,
+    }
+}
+
+/// A photo-like case (full suite): the swatch under the key light, an environment of
+/// `sky`, the fitter told neither the environment nor the ambient (judged: truth within 2 std).
+fn photo_case(name: &'static str, what: &'static str, e: f64, p: f64, pl: PhotoLike) -> Case {
+    Case {
+        format: Format::Jpeg(85),
+        ambient_known: false,
+        exposure: ExposureKind::Auto,
+        photo_like: Some(pl),
+        ..base(name, what, vec![constant("hair", e, p)], true)
     }
 }
 
@@ -469,6 +532,52 @@ pub fn cases(suite: Suite) -> Vec<Case> {
                 f,
             )
         },
+        photo_case(
+            "photo_chart_filmic",
+            "brown, environment + sun, Filmic-like curve, chart, jpeg 85",
+            0.20,
+            0.10,
+            PhotoLike {
+                sky: 0.08,
+                tone: Tone::Filmic,
+                ev: 0.0,
+                white_balance: [1.0; 3],
+                chart: true,
+            },
+        ),
+        Case {
+            expected_failure: Some(
+                "the environment is not in the fitter's light model (one key light and a uniform \
+                 ambient): on light hair its extra light reads as less melanin, with a std that \
+                 does not cover it (rho_e 0.061 +- 0.004 for 0.08)",
+            ),
+            ..photo_case(
+                "photo_chart_warm",
+                "blonde, environment + sun, Filmic-like, +1 EV, warm white balance, chart, jpeg 85",
+                0.08,
+                0.05,
+                PhotoLike {
+                    sky: 0.08,
+                    tone: Tone::Filmic,
+                    ev: 1.0,
+                    white_balance: [1.15, 1.0, 0.8],
+                    chart: true,
+                },
+            )
+        },
+        photo_case(
+            "photo_no_reference",
+            "brown, environment + sun, Filmic-like, -1 EV, no reference (judged: 2 std)",
+            0.20,
+            0.10,
+            PhotoLike {
+                sky: 0.08,
+                tone: Tone::Filmic,
+                ev: -1.0,
+                white_balance: [1.0; 3],
+                chart: false,
+            },
+        ),
     ]
 }
 
@@ -756,12 +865,18 @@ fn scene_json(
     let world = cam.right * l.x + cam.up * l.y + cam.back * l.z;
     let e = case.irradiance;
     let a = case.ambient * e;
+    let mut lights =
+        vec![json!({"direction": [world.x, world.y, world.z], "irradiance": [e, e, e]})];
+    for (d, irradiance) in sky_lights(case) {
+        let w = cam.right * d.x + cam.up * d.y + cam.back * d.z;
+        lights.push(json!({"direction": [w.x, w.y, w.z], "irradiance": [irradiance, irradiance, irradiance]}));
+    }
     let mut scene = json!({
         "hair": hair,
         "regions": serde_json::to_value(full_melanin).map_err(|e| e.to_string())?,
         "jitter_seed": 7,
         "camera": camera,
-        "lights": [{"direction": [world.x, world.y, world.z], "irradiance": [e, e, e]}],
+        "lights": lights,
         "ambient": [a, a, a],
         "background": [0.02 * e, 0.02 * e, 0.02 * e],
         "render": {"width": case.size, "height": case.size, "spp": case.spp, "mode": "dual", "seed": 3}
@@ -770,6 +885,34 @@ fn scene_json(
         scene["scalp"] = s;
     }
     Ok(scene)
+}
+
+/// A photo-like case's environment lights: unit direction (camera space) and irradiance.
+fn sky_lights(case: &Case) -> Vec<(glam::DVec3, f64)> {
+    match case.photo_like {
+        Some(pl) if pl.sky > 0.0 => SKY_DIRECTIONS
+            .iter()
+            .map(|d| {
+                (
+                    glam::DVec3::from_array(*d).normalize(),
+                    pl.sky * case.irradiance,
+                )
+            })
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// The radiance of a Lambertian patch of albedo `albedo` facing the camera under the case's
+/// lights and ambient: albedo (sum_l E_l max(0, n . l) / pi + W), n = +z (the fitter's model of
+/// its grey card).
+fn lambert_radiance(case: &Case, albedo: f64) -> f64 {
+    let l = glam::DVec3::from_array(case.light).normalize();
+    let mut e = case.irradiance * l.z.max(0.0);
+    for (d, irradiance) in sky_lights(case) {
+        e += irradiance * d.z.max(0.0);
+    }
+    albedo * (e / std::f64::consts::PI + case.ambient * case.irradiance)
 }
 
 /// The scene-file JSON of a case (what `prepare_case` writes as scene.json).
@@ -810,6 +953,28 @@ struct PhotoPlan {
     gain: f64,
     card: Option<[usize; 4]>,
     card_radiance: [f64; 3],
+    /// The ColorChecker's 24 patch rects in chart order and their radiances (photo-like).
+    chart: Vec<([usize; 4], [f64; 3])>,
+}
+
+/// A hair-free square of side `s` px with a 2 px margin (first in scan order), if any.
+fn free_square(out: &RenderOutput, s: usize, skip: Option<[usize; 4]>) -> Option<[usize; 4]> {
+    let w = out.image.width as usize;
+    let h = out.image.height as usize;
+    let clear = |x: usize, y: usize| {
+        out.coverage[y * w + x] == 0.0
+            && skip.is_none_or(|[sx, sy, sw, sh]| {
+                !((sx..sx + sw + 2).contains(&(x + 2)) && (sy..sy + sh + 2).contains(&(y + 2)))
+            })
+    };
+    for y in (2..h.saturating_sub(s + 2)).step_by((s / 2).max(1)) {
+        for x in (2..w.saturating_sub(s + 2)).step_by((s / 2).max(1)) {
+            if (y - 2..y + s + 2).all(|yy| (x - 2..x + s + 2).all(|xx| clear(xx, yy))) {
+                return Some([x, y, s, s]);
+            }
+        }
+    }
+    None
 }
 
 fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, String> {
@@ -830,8 +995,8 @@ fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, String> {
     let p99 = hair[(hair.len() as f64 * 0.99) as usize];
     let l = glam::DVec3::from_array(case.light).normalize();
     // A Lambertian card facing the camera: L = albedo (E cos / pi + W) (the fitter's model).
-    let card_l =
-        CARD_ALBEDO * case.irradiance * (l.z.max(0.0) / std::f64::consts::PI + case.ambient);
+    let _ = l;
+    let card_l = lambert_radiance(case, CARD_ALBEDO);
     // Expose so that neither the hair's 99th percentile nor the card is near clipping.
     let raw = (0.8 / p99).min(0.5 / card_l);
     let gain = snap2(raw);
@@ -852,10 +1017,27 @@ fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, String> {
     } else {
         None
     };
+    // The chart: 6 rows x 4 columns of patches (the classic chart turned by 90 degrees), in a
+    // hair-free square beside the card.
+    let mut chart = Vec::new();
+    if case.photo_like.is_some_and(|pl| pl.chart) {
+        let p = (w.min(h) / 40).max(4);
+        let side = 6 * (p + 1) + 1;
+        let [x0, y0, _, _] =
+            free_square(out, side, card).ok_or("no hair-free square for the colour chart")?;
+        for (k, (_, srgb8)) in melanin_fitting::chart::COLORCHECKER24.iter().enumerate() {
+            // Classic order row by row (4 rows of 6); turned: classic column -> grid row.
+            let (row, col) = (k % 6, k / 6);
+            let rect = [x0 + 1 + col * (p + 1), y0 + 1 + row * (p + 1), p, p];
+            let albedo = srgb8.map(|c| melanin_fitting::photo::srgb_to_linear(c as f64 / 255.0));
+            chart.push((rect, albedo.map(|a| lambert_radiance(case, a))));
+        }
+    }
     Ok(PhotoPlan {
         gain,
         card,
         card_radiance: [card_l; 3],
+        chart,
     })
 }
 
@@ -894,6 +1076,22 @@ fn write_photo(
             }
         }
     }
+    for ([x0, y0, pw, ph], radiance) in &plan.chart {
+        for y in *y0..y0 + ph {
+            for x in *x0..x0 + pw {
+                lin[y * w as usize + x] = radiance.map(|v| v * plan.gain);
+            }
+        }
+    }
+    if let Some(pl) = case.photo_like {
+        let k = 2f64.powf(pl.ev);
+        for p in &mut lin {
+            for c in 0..3 {
+                p[c] *= k * pl.white_balance[c];
+            }
+        }
+    }
+    let tone = case.photo_like.map_or(Tone::Srgb, |pl| pl.tone);
     if case.noise {
         for p in &mut lin {
             for v in p.iter_mut() {
@@ -913,7 +1111,13 @@ fn write_photo(
         _ => {
             let mut b = image::RgbImage::new(w, h);
             for (i, px) in b.pixels_mut().enumerate() {
-                *px = image::Rgb(lin[i].map(|v| (linear_to_srgb(v) * 255.0).round() as u8));
+                *px = image::Rgb(lin[i].map(|v| {
+                    let code = match tone {
+                        Tone::Srgb => linear_to_srgb(v),
+                        Tone::Filmic => filmic(v),
+                    };
+                    (code * 255.0).round() as u8
+                }));
             }
             image::DynamicImage::ImageRgb8(b)
         }
@@ -1083,6 +1287,12 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
         }
         ExposureKind::Auto => json!("auto"),
     };
+    let exposure = if plan.chart.is_empty() {
+        exposure
+    } else {
+        let rects: Vec<[usize; 4]> = plan.chart.iter().map(|c| c.0).collect();
+        json!({"chart": {"kind": "colorchecker24", "patches": rects}})
+    };
     let light = if case.light_auto {
         json!("auto")
     } else {
@@ -1095,6 +1305,9 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
         "regions": spec_regions(case, &out, dir)?,
         "knots": case.knots,
     });
+    if !plan.chart.is_empty() {
+        spec_json["photo_encoding"] = json!("chart");
+    }
     let mut model = serde_json::Map::new();
     if case.ambient_known {
         model.insert("ambient".into(), json!(case.ambient));
@@ -1650,6 +1863,24 @@ pub fn table_markdown(report: &SuiteReport) -> String {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn filmic_curve_is_monotone_and_s_shaped() {
+        assert_eq!(filmic(0.0), 0.0);
+        assert_eq!(filmic(f64::NAN), 0.0);
+        assert!((filmic(0.18) - 0.6238).abs() < 1e-3, "{}", filmic(0.18));
+        assert_eq!(filmic(0.18 * 2f64.powi(6)), 1.0);
+        let mut last = 0.0;
+        for i in 1..=400 {
+            let v = filmic(0.001 * 1.02f64.powi(i));
+            assert!(v >= last);
+            last = v;
+        }
+        // S-shaped in log2: steeper at mid grey than near either end.
+        let slope = |x: f64| filmic(x * 1.1) - filmic(x);
+        assert!(slope(0.18) > slope(0.18 / 64.0) && slope(0.18) > slope(0.18 * 16.0));
+    }
+
     use super::*;
 
     #[test]
