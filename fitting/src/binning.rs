@@ -227,6 +227,12 @@ pub fn observations(bins: &[BinSpec], tables: &Tables) -> Vec<Observation> {
                 })
                 .collect();
             let r_lobe = b.angle_mix.iter().map(|&(a, w)| w * tables.r_lobe[a]).sum();
+            let bins = tables.config.angle_bins;
+            let up = b
+                .angle_mix
+                .iter()
+                .map(|&(a, w)| w * crate::surrogate::bin_centre(a, bins).sin())
+                .sum();
             Observation {
                 region: b.region,
                 t: b.t,
@@ -237,6 +243,7 @@ pub fn observations(bins: &[BinSpec], tables: &Tables) -> Vec<Observation> {
                 rel_std: b.rel_std,
                 light,
                 r_lobe,
+                up,
                 weight: observation_weight(b.rel_std, b.members.len()),
             }
         })

@@ -266,6 +266,7 @@ pub fn run_fit_with(
         Specular::Fixed(k) => (false, k),
         Specular::Fit => (true, 1.0),
     };
+    let (env0, env_fit) = crate::objective::environment_of(&spec.model);
     let layout = Layout::new(
         spec.regions.len(),
         spec.knots,
@@ -273,15 +274,17 @@ pub fn run_fit_with(
         fit_ambient,
         fit_specular,
         fit_depth,
-    );
+    )
+    .with_environment(env_fit.0, env_fit.1, env_fit.2);
     let base_for = |obj: &Objective| -> Physical {
         let mut ph = obj.physical(&vec![0.0; obj.layout.len]);
         ph.ambient = ambient0;
         ph.specular = specular0;
         ph.depth = obj.depth_fixed;
+        ph.env = env0;
         if let ExposureModel::Reference { mean, albedo } = obj.exposure {
-            let irr = albedo * (obj.card_cos / std::f64::consts::PI + ph.ambient);
-            ph.exposure = mean.map(|m| m / irr);
+            ph.exposure =
+                [0, 1, 2].map(|c| mean[c] / obj.card_irradiance(albedo, ph.ambient, &ph.env, c));
         }
         ph
     };
@@ -320,6 +323,7 @@ pub fn run_fit_with(
                     ambient0,
                     specular0,
                 );
+                obj.env_fixed = env0;
                 if depth_law {
                     obj.set_depth_scales(depth_scales(&prep.bins, &tabs));
                 }
@@ -368,6 +372,7 @@ pub fn run_fit_with(
         ambient0,
         specular0,
     );
+    obj.env_fixed = env0;
     if depth_law {
         obj.set_depth_scales(depth_scales(&prep.bins, &tables));
     }
@@ -530,6 +535,9 @@ pub fn run_fit_with(
             spread.unwrap_or_default()
         ));
     }
+    warnings.extend(crate::objective::environment_unidentified(
+        &layout, &unc.std_q, &ph,
+    ));
     stage("uncertainty", &mut t, &mut times);
 
     let pred = obj.predict(&ph);
@@ -826,7 +834,8 @@ pub fn ambient_marginal(
         false,
         l.specular.is_some(),
         l.depth.is_some(),
-    );
+    )
+    .with_environment_of(l);
     let ph_free = obj.physical(p_free);
     let la0 = ph_free.ambient.max(1e-300).ln();
     let prior = |la: f64| ((la - AMBIENT_PRIOR.0.ln()) / AMBIENT_PRIOR.1).powi(2);
@@ -848,6 +857,7 @@ pub fn ambient_marginal(
             a,
             obj.specular_fixed,
         );
+        c.env_fixed = obj.env_fixed;
         c.set_depth_scales(obj.depth_scale.clone());
         let with_a = |ph: &Physical| {
             c.physical(&c.encode(&Physical {
@@ -1033,13 +1043,23 @@ impl FitState {
                     .as_ref()
                     .expect("needed bin built");
                 let r_lobe = self.tables.r_lobe[p.bin as usize];
+                let up =
+                    crate::surrogate::bin_centre(p.bin as usize, self.tables.config.angle_bins)
+                        .sin();
                 let v = [0, 1, 2].map(|c| {
                     let mut v = (ph.specular - 1.0) * r_lobe * dw[0];
                     // As in Objective::response: no negative radiance.
                     for (j, w) in dw.iter().enumerate() {
                         v += w * light[j].eval(s[c]);
                     }
-                    v += ph.ambient * self.tables.ambient.eval(s[c]);
+                    v += crate::objective::environment_response(
+                        &self.tables,
+                        &self.tables.ambient,
+                        ph,
+                        up,
+                        s[c],
+                        c,
+                    );
                     ph.exposure[c] * v.max(0.0)
                 });
                 (p.index, v)

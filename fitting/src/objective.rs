@@ -36,8 +36,30 @@ pub const AMBIENT_PRIOR: (f64, f64) = (0.01, std::f64::consts::LN_10);
 /// almost the whole signal, and a 1-2% miss in it would otherwise be read as melanin. A free
 /// neutral scale lets the fit take the colour from the chromatic part instead.
 pub const SPECULAR_PRIOR_STD: f64 = 0.5;
+/// Prior on the colour of the ambient relative to the key light, ln(tint_r / tint_g) and
+/// ln(tint_b / tint_g), when fitted: normal around 0 (the key's colour) with std 0.3 each. A
+/// sky beside the sun is bluer than it (the courtyard HDRI of the photo-like Cycles case: ln
+/// tint_b = 0.40, ln tint_r = -0.11), a room lit by a window and a lamp warmer or cooler; a
+/// chart or card sees only the sum, so the split is the prior's unless the hair shows it.
+pub const TINT_PRIOR_STD: f64 = 0.3;
+/// Prior on the front share m of the ambient when fitted (radiance W (1 + m (1.5 d_z - 1)):
+/// 0 uniform over the camera half-space, 1 a cosine lobe around the view): normal around 0,
+/// std 0.5. Kept in [-2, 1], where the radiance is non-negative.
+pub const FRONT_PRIOR_STD: f64 = 0.5;
+/// Prior on the up term u of the ambient when fitted (radiance W (1 + u d_y), d_y along camera
+/// +y): normal around 0, std 0.5. Kept in [-1, 1].
+pub const UP_PRIOR_STD: f64 = 0.5;
 /// Prior on the depth D when fitted: log-normal around 1 fibre, factor e at 1 sigma.
 pub const DEPTH_PRIOR: (f64, f64) = (1.0, 1.0);
+/// Prior on the pheomelanin concentration c_p = rho_p^2 at each knot: half-normal with std 0.25
+/// (rho_p 0.5 at 1 std). Hair whose pheomelanin is much of its melanin is red, and its strong
+/// red body colour outweighs this prior by far; it decides where the photo cannot tell the two
+/// readings of a colour apart. On brown hair the colourless R lobe is most of the light and the
+/// body colour a tenth of one channel, so a reading with eumelanin and one with pheomelanin and
+/// no eumelanin fit within the percent-level model error (the photo-like Cycles swatch, rho_e
+/// 0.28, rho_p 0.12: mean squared residuals 0.273 at rho_e 0.00, rho_p 0.46 and 0.280 at rho_e
+/// 0.27, rho_p 0.21), and without a prior that error picks the pheomelanin one.
+pub const PHEO_PRIOR_STD: f64 = 0.25;
 /// Very weak smoothness prior between neighbouring knots: (c_k - c_{k+1}) / 0.5, c = rho^2.
 /// Where the photo sees the knots it changes nothing (a 0.3 jump in rho costs as much as a 0.4%
 /// miss in one bin); where it cannot (a knot beyond the crops' t-range) it holds the knot near
@@ -61,6 +83,9 @@ pub struct Observation {
     pub light: Vec<Table1D>,
     /// Pixel-weighted R lobe alone (first layer).
     pub r_lobe: f64,
+    /// Pixel-weighted sin(alpha) of the strand's in-plane angle: the share of camera +y along
+    /// the strand (root -> tip), the weight of the along-strand table in the `d_y` term.
+    pub up: f64,
     /// Residual weight 1 / expected relative error.
     pub weight: f64,
 }
@@ -86,6 +111,13 @@ pub struct Layout {
     pub ambient: Option<usize>,
     pub specular: Option<usize>,
     pub depth: Option<usize>,
+    /// Two entries, ln(tint_r / tint_g) and ln(tint_b / tint_g), when the ambient's colour is
+    /// fitted.
+    pub tint: Option<usize>,
+    /// The ambient's front share m, when fitted.
+    pub front: Option<usize>,
+    /// The ambient's up term u, when fitted.
+    pub up: Option<usize>,
     pub len: usize,
 }
 
@@ -122,8 +154,37 @@ impl Layout {
             ambient,
             specular,
             depth,
+            tint: None,
+            front: None,
+            up: None,
             len: i,
         }
+    }
+
+    /// The layout with the environment's colour (two entries), front share and up term
+    /// appended where fitted.
+    pub fn with_environment(mut self, tint: bool, front: bool, up: bool) -> Layout {
+        let mut i = self.len;
+        let mut take = |on: bool, n: usize| {
+            on.then(|| {
+                i += n;
+                i - n
+            })
+        };
+        self.tint = take(tint, 2);
+        self.front = take(front, 1);
+        self.up = take(up, 1);
+        self.len = i;
+        self
+    }
+
+    /// The environment entries of `other` appended to this layout.
+    pub fn with_environment_of(self, other: &Layout) -> Layout {
+        self.with_environment(
+            other.tint.is_some(),
+            other.front.is_some(),
+            other.up.is_some(),
+        )
     }
     /// Index of knot k of region r: eumelanin (`pheo` false) or pheomelanin.
     pub fn knot(&self, r: usize, pheo: bool, k: usize) -> usize {
@@ -145,6 +206,35 @@ pub struct Physical {
     pub specular: f64,
     /// Mean depth in fibres to the light.
     pub depth: f64,
+    /// The ambient's shape and colour.
+    pub env: Environment,
+}
+
+/// What the ambient is besides its level: radiance toward a fibre from direction d (camera
+/// space) per channel c, in units of the key light's irradiance,
+/// W tint_c (1 + front (1.5 d_z - 1) + up d_y) over the camera half-space (uniform behind the
+/// hair, where `model.ambient_behind` lets it in). Neither shape term changes the irradiance of
+/// a surface facing the camera (a card or chart patch), so its reading stays albedo (E cos / pi
+/// + W tint_c).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Environment {
+    /// Colour of the ambient relative to the key light, green 1.
+    pub tint: [f64; 3],
+    /// Front share m: 0 uniform, 1 a cosine lobe around the view axis, < 0 toward grazing.
+    pub front: f64,
+    /// Up term u along camera +y: > 0 brighter above.
+    pub up: f64,
+}
+
+impl Default for Environment {
+    /// A uniform ambient of the key light's colour.
+    fn default() -> Self {
+        Environment {
+            tint: [1.0; 3],
+            front: 0.0,
+            up: 0.0,
+        }
+    }
 }
 
 /// Map of an unconstrained u to rho = sin^2(u) in [0, 1]: smooth, periodic, no saturation, and
@@ -192,6 +282,8 @@ pub struct Objective<'a> {
     pub ambient_fixed: f64,
     /// R-lobe scale when not fitted (the start when fitted).
     pub specular_fixed: f64,
+    /// The environment's shape and colour where not fitted (the start where fitted).
+    pub env_fixed: Environment,
     /// Cosine of the light to the reference patch normal (+z).
     pub card_cos: f64,
     /// The ambient table (its per-direction occlusion integrated in, see surrogate.rs).
@@ -231,6 +323,7 @@ impl<'a> Objective<'a> {
             depth_fixed,
             ambient_fixed,
             specular_fixed,
+            env_fixed: Environment::default(),
             card_cos,
             ambient_tab,
             depth_scale,
@@ -313,6 +406,17 @@ impl<'a> Objective<'a> {
             .depth
             .map(|i| p[i].clamp(-10.0, 3.0).exp())
             .unwrap_or(self.depth_fixed);
+        let mut env = self.env_fixed;
+        if let Some(i) = l.tint {
+            let (r, b) = (p[i].clamp(-5.0, 5.0), p[i + 1].clamp(-5.0, 5.0));
+            env.tint = [r.exp(), 1.0, b.exp()];
+        }
+        if let Some(i) = l.front {
+            env.front = p[i].clamp(-2.0, 1.0);
+        }
+        if let Some(i) = l.up {
+            env.up = p[i].clamp(-1.0, 1.0);
+        }
         let exposure = match self.exposure {
             ExposureModel::Fixed(x) => [x; 3],
             ExposureModel::Auto => {
@@ -321,8 +425,7 @@ impl<'a> Objective<'a> {
                     .exp(); 3]
             }
             ExposureModel::Reference { mean, albedo } => {
-                let irr = albedo * (self.card_cos / std::f64::consts::PI + ambient);
-                mean.map(|m| m / irr)
+                [0, 1, 2].map(|c| mean[c] / self.card_irradiance(albedo, ambient, &env, c))
             }
         };
         let specular = l
@@ -336,7 +439,14 @@ impl<'a> Objective<'a> {
             ambient,
             specular,
             depth,
+            env,
         }
+    }
+
+    /// Radiance of a reference patch of `albedo` facing the camera in channel c per unit key
+    /// irradiance: albedo (cos / pi + W tint_c) (the environment's shape terms add nothing there).
+    pub fn card_irradiance(&self, albedo: f64, ambient: f64, env: &Environment, c: usize) -> f64 {
+        albedo * (self.card_cos / std::f64::consts::PI + ambient * env.tint[c])
     }
 
     /// Encodes physical values (the inverse of [`Objective::physical`] for the fitted entries).
@@ -361,6 +471,17 @@ impl<'a> Objective<'a> {
         if let Some(i) = l.depth {
             p[i] = ph.depth.max(1e-6).ln();
         }
+        if let Some(i) = l.tint {
+            let g = ph.env.tint[1].max(1e-12);
+            p[i] = (ph.env.tint[0].max(1e-12) / g).ln();
+            p[i + 1] = (ph.env.tint[2].max(1e-12) / g).ln();
+        }
+        if let Some(i) = l.front {
+            p[i] = ph.env.front;
+        }
+        if let Some(i) = l.up {
+            p[i] = ph.env.up;
+        }
         p
     }
 
@@ -372,6 +493,8 @@ impl<'a> Objective<'a> {
     /// Predicted radiance (per unit light irradiance, before exposure) of one channel for
     /// tables `light` (per layer) with R lobe `r_lobe` at sigma_a `s`, with depth weights `dw`
     /// and physical values `ph` (ambient level, R-lobe scale).
+    /// The channel is green's (tint 1) and the strand's up share 0; [`Objective::response_of`]
+    /// gives any channel of an observation.
     #[inline]
     pub fn response(
         &self,
@@ -380,6 +503,34 @@ impl<'a> Objective<'a> {
         w: &(Vec<f64>, f64),
         ph: &Physical,
         s: f64,
+    ) -> f64 {
+        self.response_in(light, r_lobe, 0.0, w, ph, s, 1)
+    }
+
+    /// [`Objective::response`] of observation `o` in channel c.
+    #[inline]
+    pub fn response_of(
+        &self,
+        o: &Observation,
+        w: &(Vec<f64>, f64),
+        ph: &Physical,
+        s: f64,
+        c: usize,
+    ) -> f64 {
+        self.response_in(&o.light, o.r_lobe, o.up, w, ph, s, c)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn response_in(
+        &self,
+        light: &[Table1D],
+        r_lobe: f64,
+        up: f64,
+        w: &(Vec<f64>, f64),
+        ph: &Physical,
+        s: f64,
+        c: usize,
     ) -> f64 {
         let ambient = ph.ambient;
         let (dw, lit) = (&w.0, w.1);
@@ -391,7 +542,7 @@ impl<'a> Objective<'a> {
             }
         }
         if ambient > 0.0 {
-            v += ambient * self.ambient_tab.eval(s);
+            v += environment_response(self.tables, &self.ambient_tab, ph, up, s, c);
         }
         // A weakened R lobe (specular < 1) must not take the radiance below 0.
         v.max(0.0)
@@ -419,7 +570,7 @@ impl<'a> Objective<'a> {
             .map(|(i, o)| {
                 let dw = self.weights(ph, i);
                 let s = self.sigma_at(ph, o.region, o.t);
-                [0, 1, 2].map(|c| ph.exposure[c] * self.response(&o.light, o.r_lobe, &dw, ph, s[c]))
+                [0, 1, 2].map(|c| ph.exposure[c] * self.response_of(o, &dw, ph, s[c], c))
             })
             .collect()
     }
@@ -448,6 +599,21 @@ impl<'a> Objective<'a> {
         }
         if let Some(i) = l.depth {
             r.push((p[i] - self.depth_fixed.max(1e-3).ln()) / DEPTH_PRIOR.1);
+        }
+        if let Some(i) = l.tint {
+            r.push(p[i] / TINT_PRIOR_STD);
+            r.push(p[i + 1] / TINT_PRIOR_STD);
+        }
+        if let Some(i) = l.front {
+            r.push(p[i] / FRONT_PRIOR_STD);
+        }
+        if let Some(i) = l.up {
+            r.push(p[i] / UP_PRIOR_STD);
+        }
+        for reg in 0..l.regions {
+            for k in 0..l.knots {
+                r.push(ph.rho_p[reg][k].powi(2) / PHEO_PRIOR_STD);
+            }
         }
         for reg in 0..l.regions {
             for k in 1..l.knots {
@@ -505,6 +671,88 @@ impl<'a> Objective<'a> {
     pub fn n_data(&self) -> usize {
         self.obs.len() * 3
     }
+}
+
+/// The environment's share of a pixel's radiance per unit key irradiance in channel c, at
+/// sigma_a `s`, for a strand mix whose up share is `up` (pixel-weighted sin of the in-plane
+/// angle): W tint_c (uniform + front m + along u up), with `uniform` the uniform table (the
+/// objective's own copy).
+pub fn environment_response(
+    tables: &Tables,
+    uniform: &Table1D,
+    ph: &Physical,
+    up: f64,
+    s: f64,
+    c: usize,
+) -> f64 {
+    let e = &ph.env;
+    let mut v = uniform.eval(s);
+    if e.front != 0.0 {
+        v += e.front * tables.ambient_front.eval(s);
+    }
+    if e.up != 0.0 && up != 0.0 {
+        v += e.up * up * tables.ambient_along.eval(s);
+    }
+    ph.ambient * e.tint[c] * v
+}
+
+/// The spec's environment: the given (or starting) values and which of tint, front share and
+/// up term are fitted.
+pub fn environment_of(m: &crate::spec::ModelOptions) -> (Environment, (bool, bool, bool)) {
+    use crate::spec::Given;
+    let mut e = Environment::default();
+    let tint = match m.ambient_tint {
+        Given::Fixed(t) => {
+            e.tint = t;
+            false
+        }
+        Given::Fit => true,
+    };
+    let scalar = |g: Given<f64>, slot: &mut f64| match g {
+        Given::Fixed(x) => {
+            *slot = x;
+            false
+        }
+        Given::Fit => true,
+    };
+    let front = scalar(m.ambient_front, &mut e.front);
+    let up = scalar(m.ambient_up, &mut e.up);
+    (e, (tint, front, up))
+}
+
+/// A warning naming the fitted environment terms (`model.ambient_tint`, `ambient_front`,
+/// `ambient_up`) whose std `std_q` (the uncertainty vector's, same layout) is still more than
+/// half their prior's: the photo did not tell them apart, and their priors set them.
+pub fn environment_unidentified(layout: &Layout, std_q: &[f64], ph: &Physical) -> Option<String> {
+    let mut loose = Vec::new();
+    let open = |i: usize, prior: f64| std_q.get(i).is_none_or(|s| !(*s <= 0.5 * prior));
+    if let Some(i) = layout.tint {
+        if open(i, TINT_PRIOR_STD) || open(i + 1, TINT_PRIOR_STD) {
+            loose.push(format!(
+                "`model.ambient_tint` (fitted {:.2}, {:.2}, {:.2})",
+                ph.env.tint[0], ph.env.tint[1], ph.env.tint[2]
+            ));
+        }
+    }
+    if let Some(i) = layout.front {
+        if open(i, FRONT_PRIOR_STD) {
+            loose.push(format!(
+                "`model.ambient_front` (fitted {:.2})",
+                ph.env.front
+            ));
+        }
+    }
+    if let Some(i) = layout.up {
+        if open(i, UP_PRIOR_STD) {
+            loose.push(format!("`model.ambient_up` (fitted {:.2})", ph.env.up));
+        }
+    }
+    (!loose.is_empty()).then(|| {
+        format!(
+            "environment unidentified: the photo hardly constrains {}; the priors set them, and the melanin std includes that uncertainty; give them if the scene's light is known",
+            loose.join(", ")
+        )
+    })
 }
 
 /// Per-observation weight 1 / sqrt(MODEL_ERROR^2 + sigma_stat^2), sigma_stat the relative

@@ -250,7 +250,9 @@ fn region_scene(
             direction: [d.x, d.y, d.z],
             irradiance: [1.0; 3],
         }],
-        ambient: [state.physical.ambient; 3],
+        // The renderer's ambient is uniform: the environment's colour carries over, its front
+        // and up terms do not.
+        ambient: state.physical.env.tint.map(|t| state.physical.ambient * t),
         background: [0.0; 3],
         render: RenderSpec {
             width: width as i64,

@@ -175,6 +175,15 @@ pub struct AmbientJson {
     pub log_std: f64,
 }
 
+/// The ambient's colour and shape (docs/guide/output.md): tint relative to the key light
+/// (green 1), front share (0 uniform, 1 a cosine lobe around the view), up term along camera +y.
+#[derive(Serialize)]
+pub struct EnvironmentJson {
+    pub tint: [f64; 3],
+    pub front: f64,
+    pub up: f64,
+}
+
 #[derive(Serialize)]
 pub struct FitJson {
     pub schema: &'static str,
@@ -191,6 +200,7 @@ pub struct FitJson {
     pub light: LightJson,
     pub ambient: f64,
     pub ambient_fit: AmbientJson,
+    pub environment: EnvironmentJson,
     pub depth: f64,
     /// The R-lobe scale (fitted, or the spec's `model.specular`).
     pub specular: f64,
@@ -347,6 +357,11 @@ pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
         ambient_fit: AmbientJson {
             source: state.ambient_source,
             log_std: r6(state.ambient_log_std),
+        },
+        environment: EnvironmentJson {
+            tint: state.physical.env.tint.map(r6),
+            front: r6(state.physical.env.front),
+            up: r6(state.physical.env.up),
         },
         depth: r6(state.mean_light_depth),
         specular: r6(state.physical.specular),

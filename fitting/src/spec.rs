@@ -101,6 +101,13 @@ pub enum Ambient {
     Fit,
 }
 
+/// A model quantity that is given or fitted (with its prior).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Given<T> {
+    Fixed(T),
+    Fit,
+}
+
 /// Options of the pixel model (key `model`, all optional).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ModelOptions {
@@ -117,6 +124,13 @@ pub struct ModelOptions {
     /// head, a dark backdrop); `true`: [`BEHIND_FIBRES`], a swatch hanging free in the
     /// environment; a number: that count.
     pub behind_fibres: f64,
+    /// Colour of the ambient relative to the key light, green 1 (key `model.ambient_tint`).
+    pub ambient_tint: Given<[f64; 3]>,
+    /// Front share of the ambient, 0 uniform, 1 a cosine lobe around the view (key
+    /// `model.ambient_front`).
+    pub ambient_front: Given<f64>,
+    /// Up term of the ambient along camera +y (key `model.ambient_up`).
+    pub ambient_up: Given<f64>,
 }
 
 /// Default spread of the out-of-plane tilt: 6 degrees, the rms slope of gently wavy hair lying
@@ -146,6 +160,9 @@ impl Default for ModelOptions {
             ambient: Ambient::Fit,
             specular: Specular::Fit,
             behind_fibres: 0.0,
+            ambient_tint: Given::Fixed([1.0; 3]),
+            ambient_front: Given::Fixed(0.0),
+            ambient_up: Given::Fixed(0.0),
         }
     }
 }
@@ -253,6 +270,12 @@ struct RawModel {
     specular: Option<Value>,
     #[serde(default)]
     ambient_behind: Option<Value>,
+    #[serde(default)]
+    ambient_tint: Option<Value>,
+    #[serde(default)]
+    ambient_front: Option<Value>,
+    #[serde(default)]
+    ambient_up: Option<Value>,
 }
 
 /// Maximum knots per curve: more than the t-bins of a crop can identify.
@@ -746,7 +769,59 @@ fn parse_model(v: &Value) -> Result<ModelOptions, SpecError> {
             }
         };
     }
+    if let Some(v) = raw.ambient_tint {
+        m.ambient_tint = match &v {
+            Value::String(s) if s == "fit" => Given::Fit,
+            Value::Array(a) => {
+                let c: Vec<f64> = a.iter().filter_map(Value::as_f64).collect();
+                if c.len() != 3 || a.len() != 3 || c.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+                    return err(format!(
+                        "key `model.ambient_tint`: {v} is not three positive numbers [r, g, b]"
+                    ));
+                }
+                let g = c[1];
+                if c.iter().any(|x| !(1e-2..=1e2).contains(&(x / g))) {
+                    return err(format!(
+                        "key `model.ambient_tint`: {v}: a channel is more than 100 times another"
+                    ));
+                }
+                Given::Fixed([c[0] / g, 1.0, c[2] / g])
+            }
+            _ => {
+                return err(format!(
+                    "key `model.ambient_tint`: {v} is not [r, g, b] or \"fit\""
+                ))
+            }
+        };
+    }
+    m.ambient_front = given_in(
+        "model.ambient_front",
+        raw.ambient_front,
+        -2.0,
+        1.0,
+        m.ambient_front,
+    )?;
+    m.ambient_up = given_in("model.ambient_up", raw.ambient_up, -1.0, 1.0, m.ambient_up)?;
     Ok(m)
+}
+
+/// A model key that is a number in [lo, hi] or "fit"; `default` when absent.
+fn given_in(
+    key: &str,
+    v: Option<Value>,
+    lo: f64,
+    hi: f64,
+    default: Given<f64>,
+) -> Result<Given<f64>, SpecError> {
+    match v {
+        None => Ok(default),
+        Some(Value::String(s)) if s == "fit" => Ok(Given::Fit),
+        Some(Value::Number(n)) => match n.as_f64() {
+            Some(x) if (lo..=hi).contains(&x) => Ok(Given::Fixed(x)),
+            _ => err(format!("key `{key}`: {n} is not in [{lo}, {hi}]")),
+        },
+        Some(v) => err(format!("key `{key}`: {v} is not a number or \"fit\"")),
+    }
 }
 
 /// A model key that is a number in [0, max] (Some) or "fit" (None).
@@ -1040,6 +1115,24 @@ mod tests {
         assert_eq!(s.model.depth, Depth::Fit);
         assert_eq!(s.model.behind_fibres, 0.0, "nothing behind by default");
         assert_eq!(
+            s.model.ambient_tint,
+            Given::Fixed([1.0; 3]),
+            "the key's colour"
+        );
+        assert_eq!(s.model.ambient_front, Given::Fixed(0.0), "uniform");
+        let e =
+            mk(r#"{"ambient_tint": [0.9, 1.2, 1.8], "ambient_front": "fit", "ambient_up": 0.5}"#)
+                .unwrap()
+                .model;
+        // The tint is relative to green.
+        assert_eq!(e.ambient_tint, Given::Fixed([0.75, 1.0, 1.5]));
+        assert_eq!(e.ambient_front, Given::Fit);
+        assert_eq!(e.ambient_up, Given::Fixed(0.5));
+        assert_eq!(
+            mk(r#"{"ambient_tint": "fit"}"#).unwrap().model.ambient_tint,
+            Given::Fit
+        );
+        assert_eq!(
             mk(r#"{"ambient_behind": true}"#)
                 .unwrap()
                 .model
@@ -1057,6 +1150,14 @@ mod tests {
             (r#"{"specular": "yes"}"#, "model.specular"),
             (r#"{"depth": 50}"#, "model.depth"),
             (r#"{"tilt": 3}"#, "tilt"),
+            (r#"{"ambient_tint": [1, 1]}"#, "model.ambient_tint"),
+            (r#"{"ambient_tint": [1, 0, 1]}"#, "model.ambient_tint"),
+            (r#"{"ambient_tint": [1, 1, 500]}"#, "model.ambient_tint"),
+            (r#"{"ambient_tint": "blue"}"#, "model.ambient_tint"),
+            (r#"{"ambient_front": 1.5}"#, "model.ambient_front"),
+            (r#"{"ambient_front": "yes"}"#, "model.ambient_front"),
+            (r#"{"ambient_up": -2}"#, "model.ambient_up"),
+            (r#"{"ambient_up": [0]}"#, "model.ambient_up"),
         ] {
             let e = mk(m).unwrap_err().0;
             assert!(e.contains(key), "{e} should name {key}");

@@ -25,7 +25,11 @@
 //!   the camera, many toward grazing directions across the strands, few along them). For the
 //!   view along +z that integral does not depend on the in-plane angle of the strand (the
 //!   half-space is symmetric about z and the occlusion law is written in the strand's own
-//!   in-plane axes), only on the tilt, so one ambient table serves all angle bins.
+//!   in-plane axes), only on the tilt, so one ambient table serves all angle bins;
+//! * two shape terms of the environment, tabulated the same way ([`AmbientTables`]): a front
+//!   term (1.5 d_z - 1, light nearer the view axis at the same irradiance of a facing surface)
+//!   and an along-strand term (d . tangent), which a strand at in-plane angle alpha sees as
+//!   sin(alpha) of a brighter-above term d_y (its across part vanishes by mirror symmetry).
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -263,6 +267,11 @@ pub struct Tables {
     /// Response to a uniform ambient radiance over the camera half-space, with each direction's
     /// own occlusion ([`occlusion_depth`]) integrated in (one table for all bins and depths).
     pub ambient: Table1D,
+    /// Response to the front term of the environment ([`AmbientTables::front`]).
+    pub ambient_front: Table1D,
+    /// Response to the along-strand term ([`AmbientTables::along`]); a strand at in-plane angle
+    /// alpha sees the environment's `d_y` term as sin(alpha) times it.
+    pub ambient_along: Table1D,
 }
 
 /// Builds the tables for the bins marked in `needed` (length `config.angle_bins`).
@@ -351,9 +360,27 @@ pub const AMBIENT_DEPTH_OFFSET: f64 = 0.08;
 /// [`occlusion_depth`].
 pub const AMBIENT_DEPTH_ALONG: f64 = 0.10;
 
-/// The ambient table: it does not depend on the light direction, so a search over light
-/// directions builds it once.
-pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Table1D {
+/// The hair's responses to the environment terms (per unit ambient radiance W, each
+/// direction's occlusion integrated in), for a strand at in-plane angle 0 (along camera +x).
+#[derive(Clone, Debug)]
+pub struct AmbientTables {
+    /// A uniform radiance over the camera half-space (and behind, with `behind_fibres`).
+    pub uniform: Table1D,
+    /// The front term `1.5 d_z - 1` over the camera half-space: the change of the response when
+    /// the same irradiance of a surface facing the camera comes from nearer the view axis. A
+    /// radiance W (1 + m (1.5 d_z - 1)) is uniform at m = 0 and a cosine lobe around the view at
+    /// m = 1; the term adds no irradiance to a surface facing the camera.
+    pub front: Table1D,
+    /// The along-strand term `d_along` over the camera half-space (d_along = d . tangent,
+    /// root -> tip). The term `d_y` (brighter above) of a strand at in-plane angle alpha is
+    /// sin(alpha) times it: its across-strand part integrates to 0 (the fibre and its occlusion
+    /// are mirror-symmetric across the plane of the tangent and the view).
+    pub along: Table1D,
+}
+
+/// The ambient tables: they do not depend on the light direction, so a search over light
+/// directions builds them once.
+pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> AmbientTables {
     let grid = SigmaGrid::new(config.sigma_nodes);
     let tr = triples(&grid);
     let tilts = tilt_quadrature(config.tilt_nodes, config.tilt_spread);
@@ -385,26 +412,26 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Tab
         .flat_map(|j| (0..front).map(move |d| (j, d)))
         .chain((front..dirs.len()).map(|d| (usize::MAX, d)))
         .collect();
-    let parts: Vec<Vec<f64>> = items
+    // Per direction: its curve, weighted by its solid angle (and P(n = j) of its occlusion in
+    // front), and the weights of the front and along terms (0 behind the hair).
+    let parts: Vec<(Vec<f64>, f64, f64)> = items
         .par_iter()
         .map(|&(j, d)| {
             let (w_dir, dw) = dirs[d];
+            let mut acc = vec![0.0; grid.n];
             if j == usize::MAX {
                 let n = behind_depth(w_dir, 0.0, config.behind_fibres);
-                let mut acc = vec![0.0; grid.n];
                 for &(tau, tw) in &tilts {
                     let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), n);
                     for (a, v) in acc.iter_mut().zip(c) {
                         *a += dw * tw * sanitize(v);
                     }
                 }
-                return acc;
+                return (acc, 0.0, 0.0);
             }
-            // P(n = j) of this direction's occlusion.
             let pj = depth_weights(occlusion_depth(w_dir, 0.0), config.layers)[j];
-            let mut acc = vec![0.0; grid.n];
             if pj < 1e-4 {
-                return acc;
+                return (acc, 0.0, 0.0);
             }
             for &(tau, tw) in &tilts {
                 let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), j as f64);
@@ -412,16 +439,24 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Tab
                     *a += pj * dw * tw * sanitize(v);
                 }
             }
-            acc
+            (acc, 1.5 * w_dir.z - 1.0, w_dir.x)
         })
         .collect();
-    let mut amb = vec![0.0; grid.n];
-    for v in parts {
-        for (a, b) in amb.iter_mut().zip(v) {
-            *a += b;
+    let mut uniform = vec![0.0; grid.n];
+    let mut front = vec![0.0; grid.n];
+    let mut along = vec![0.0; grid.n];
+    for (v, wf, wa) in parts {
+        for (i, b) in v.into_iter().enumerate() {
+            uniform[i] += b;
+            front[i] += wf * b;
+            along[i] += wa * b;
         }
     }
-    Table1D::new(&grid, amb)
+    AmbientTables {
+        uniform: Table1D::new(&grid, uniform),
+        front: Table1D::new(&grid, front),
+        along: Table1D::new(&grid, along),
+    }
 }
 
 /// Builds the light tables for the bins marked in `needed`, with given ambient tables.
@@ -430,7 +465,7 @@ pub fn build_tables_with_ambient(
     light_dir: DVec3,
     needed: &[bool],
     config: SurrogateConfig,
-    ambient: Table1D,
+    ambient: AmbientTables,
 ) -> Tables {
     let grid = SigmaGrid::new(config.sigma_nodes);
     let wo = DVec3::Z;
@@ -490,7 +525,9 @@ pub fn build_tables_with_ambient(
         light,
         r_lobe,
         light_depth,
-        ambient,
+        ambient: ambient.uniform,
+        ambient_front: ambient.front,
+        ambient_along: ambient.along,
     }
 }
 
@@ -712,6 +749,72 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn environment_shape_terms_keep_a_facing_surface_irradiance() {
+        // A Lambertian surface facing the camera (radiance d_z / pi per unit radiance from d,
+        // whatever the depth): the uniform term gives it its irradiance / pi = 1, the front term
+        // nothing (the integral of (1.5 mu - 1) mu over the half-space is 0); the along term of
+        // a surface that does not care about the strand is 0 by the azimuth symmetry.
+        struct Card;
+        impl PixelPhysics for Card {
+            fn shade(&self, wi: DVec3, _wo: DVec3, _t: DVec3, _s: f64, _n: f64) -> f64 {
+                wi.z.max(0.0) / std::f64::consts::PI
+            }
+            fn shade_r(&self, _wi: DVec3, _wo: DVec3, _t: DVec3) -> f64 {
+                0.0
+            }
+        }
+        let cfg = SurrogateConfig {
+            tilt_nodes: 1,
+            ..Default::default()
+        };
+        let a = build_ambient(&Card, cfg);
+        for s in [0.0, 1.0, 10.0] {
+            assert!(
+                (a.uniform.eval(s) - 1.0).abs() < 2e-3,
+                "{}",
+                a.uniform.eval(s)
+            );
+            assert!(a.front.eval(s).abs() < 2e-3, "{}", a.front.eval(s));
+            assert!(a.along.eval(s).abs() < 1e-9, "{}", a.along.eval(s));
+        }
+    }
+
+    #[test]
+    fn brighter_above_reaches_a_strand_only_along_it() {
+        // The claim behind one along table: for a strand along +x the d_y (across) moment of
+        // shade vanishes (mirror symmetry), the d_x (along) moment does not for a fibre whose
+        // lobes lean along it; so a strand at in-plane angle alpha sees the d_y term as
+        // sin(alpha) times the along moment. The toy's R lobe peaks at wi . t = -wo . t, and a
+        // tilted strand (tau = 0.3) leans it toward -x.
+        let (mus, mws) = gauss_legendre_01(5);
+        let moment = |alpha: f64, dir: DVec3| {
+            let mut s = 0.0;
+            for (&mu, &mw) in mus.iter().zip(&mws) {
+                for k in 0..64 {
+                    let ph = (k as f64 + 0.5) * std::f64::consts::TAU / 64.0;
+                    let st = (1.0 - mu * mu).sqrt();
+                    let wi = DVec3::new(st * ph.cos(), st * ph.sin(), mu);
+                    s += mw
+                        * wi.dot(dir)
+                        * ToyPhysics.shade(wi, DVec3::Z, tangent(alpha, 0.3), 0.5, 0.0);
+                }
+            }
+            s
+        };
+        let along = moment(0.0, DVec3::X);
+        assert!(along.abs() > 1e-4, "{along}");
+        assert!(moment(0.0, DVec3::Y).abs() < 1e-9 * along.abs().max(1.0));
+        for alpha in [0.6, 1.5, -2.2] {
+            let dy = moment(alpha, DVec3::Y);
+            assert!(
+                (dy - alpha.sin() * along).abs() < 1e-3 * along.abs(),
+                "{alpha}: {dy} vs {}",
+                alpha.sin() * along
+            );
+        }
+    }
+
+    #[test]
     fn environment_behind_the_hair_adds_light_through_its_fibre_count() {
         // The law: 12.4 straight back; across the strands the path's projection across them
         // grows as 1 / |d_z| (measured 24.2 at 120 deg), along them it does not (12.5).
@@ -737,14 +840,15 @@ pub(crate) mod tests {
             tilt_nodes: 1,
             ..Default::default()
         };
-        let front = build_ambient(&Through, cfg);
+        let front = build_ambient(&Through, cfg).uniform;
         let both = build_ambient(
             &Through,
             SurrogateConfig {
                 behind_fibres: 12.4,
                 ..cfg
             },
-        );
+        )
+        .uniform;
         let s0 = 0.0;
         let added = both.eval(s0) - front.eval(s0);
         // Straight-back transmission 0.9^12.4 = 0.27, less toward grazing: between 0 and that
