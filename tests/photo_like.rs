@@ -224,9 +224,8 @@ fn fit_through_the_chart_sees_what_the_linear_render_shows() {
         .collect();
     assert!(lin.windows(2).all(|w| w[1] >= w[0]), "{lin:?}");
 
-    // The melanin: the fitter does not model the HDRI environment yet, so all three are off
-    // the truth (rho_e 0.28, rho_p 0.12); but through the chart the PNG fits like the linear
-    // scene-referred EXR with the grey card, closer than the PNG read as plain sRGB.
+    // The melanin: through the chart the PNG fits like the linear scene-referred EXR with the
+    // grey card, closer than the PNG read as plain sRGB.
     let (ce, cp) = (values(&chart, "eumelanin"), values(&chart, "pheomelanin"));
     let (se, sp) = (values(&srgb, "eumelanin"), values(&srgb, "pheomelanin"));
     let (xe, xp) = (values(&exr, "eumelanin"), values(&exr, "pheomelanin"));
@@ -238,11 +237,32 @@ fn fit_through_the_chart_sees_what_the_linear_render_shows() {
             .sum()
     };
     let (d_chart, d_srgb) = (dist(&ce, &cp), dist(&se, &sp));
-    // Measured: 0.002 through the chart, 0.055 as plain sRGB.
+    // Measured (summed over both melanins and knots): 0.046 through the chart, 0.21 as plain
+    // sRGB.
     assert!(
-        d_chart < 0.02 && d_chart < d_srgb,
+        d_chart < 0.08 && d_chart < d_srgb,
         "chart {d_chart}, sRGB {d_srgb}"
     );
+    // And against the truth (rho_e 0.28, rho_p 0.12): measured rho_e 0.270 / 0.259 at the two
+    // knots, rho_p 0.21 +- 0.29 / 0.19 +- 0.30.
+    let std = |v: &Value, key: &str| -> Vec<f64> {
+        v["regions"]["swatch"][key]["std"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let sp = std(&chart, "pheomelanin");
+    for k in 0..ce.len() {
+        assert!((ce[k] - 0.28).abs() <= 0.03, "knot {k}: rho_e {}", ce[k]);
+        assert!(
+            (cp[k] - 0.12).abs() <= 2.0 * sp[k],
+            "knot {k}: rho_p {} +- {}",
+            cp[k],
+            sp[k]
+        );
+    }
 }
 
 /// Runs a bad spec: exit code 2, the message names `needle`, no output file, no panic.
@@ -263,6 +283,25 @@ fn bad(spec: &str, needle: &str, name: &str) {
     assert!(e.contains(needle), "{name}: {needle} not in: {e}");
     assert!(!e.contains("panicked"), "{e}");
     assert!(!out.exists(), "{name}: an output file was written");
+}
+
+#[test]
+fn bad_environment_keys_exit_2_naming_the_key() {
+    let png = "pl_medium_brown_filmic.png";
+    let grey = serde_json::json!({"reference": {"rect": [223, 298, 54, 54], "albedo": 0.18}});
+    for (i, (model, key)) in [
+        (r#"{"ambient_tint": [1, -1, 1]}"#, "model.ambient_tint"),
+        (r#"{"ambient_tint": "warm"}"#, "model.ambient_tint"),
+        (r#"{"ambient_front": 2}"#, "model.ambient_front"),
+        (r#"{"ambient_up": "above"}"#, "model.ambient_up"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut v: Value = serde_json::from_str(&variant(png, None, grey.clone())).unwrap();
+        v["model"] = serde_json::from_str(model).unwrap();
+        bad(&v.to_string(), key, &format!("env_{i}"));
+    }
 }
 
 #[test]
@@ -311,4 +350,88 @@ fn bad_chart_input_exits_2_naming_the_key() {
         "photo_encoding",
         "unknown",
     );
+}
+
+/// The linear EXR's hair with its channels scaled by `gain` (an exposure change times a white
+/// balance), fitted with exposure "auto" and nothing else in the spec to set it: rho_e, rho_p
+/// and their std per knot, and the warnings.
+fn fit_without_reference(gain: [f64; 3]) -> (Vec<[f64; 4]>, Vec<String>) {
+    use melanin_fitting::fit::run_fit;
+    use melanin_fitting::physics::RenderPhysics;
+    use melanin_fitting::surrogate::SurrogateConfig;
+    let text = variant("pl_medium_brown_filmic.exr", None, Value::from("auto"));
+    let spec = FitSpec::from_json(&text, Path::new(""), None).unwrap();
+    let exr = Photo::open(&spec.photo).unwrap();
+    let (w, h) = (exr.width, exr.height);
+    let mut rgb = Vec::with_capacity(w * h);
+    for y in 0..h {
+        for x in 0..w {
+            let v = exr.at(x, y);
+            rgb.push([0, 1, 2].map(|c| (v[c] * gain[c]) as f32));
+        }
+    }
+    let photo = Photo::from_linear(w, h, rgb);
+    let physics = RenderPhysics::new(RenderPhysics::params_from_spec(spec.fiber.as_ref()).unwrap());
+    let st = run_fit(
+        &spec,
+        &photo,
+        &physics,
+        SurrogateConfig::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let r = &st.regions[0];
+    let knots = (0..r.rho_e.len())
+        .map(|k| [r.rho_e[k], r.std_e[k], r.rho_p[k], r.std_p[k]])
+        .collect();
+    (knots, st.warnings.clone())
+}
+
+#[test]
+fn without_a_reference_exposure_and_white_balance_move_the_answer_within_its_std_or_warn() {
+    // The same photo at -1, 0 and +1 EV and with a warm white balance (red up, blue down by
+    // 20%), exposure "auto", no chart, card or given exposure.
+    let (base, base_warn) = fit_without_reference([1.0; 3]);
+    let variants = [
+        ("-1 EV", [0.5; 3]),
+        ("+1 EV", [2.0; 3]),
+        ("warm", [1.2, 1.0, 0.8]),
+    ];
+    let (te, tp) = (0.28, 0.12);
+    let warned = |w: &[String]| w.iter().any(|m| m.starts_with("no highlight"));
+    let check = |name: &str, k: &[[f64; 4]], warn: &[String]| {
+        eprintln!(
+            "{name}: [rho_e, std, rho_p, std] per knot {k:.3?}, warned {}",
+            warned(warn)
+        );
+        for (i, [e, se, p, sp]) in k.iter().copied().enumerate() {
+            // The truth within 2 std, warned or not.
+            assert!(
+                (e - te).abs() <= 2.0 * se && (p - tp).abs() <= 2.0 * sp,
+                "{name} knot {i}: rho_e {e:.3} +- {se:.3}, rho_p {p:.3} +- {sp:.3}"
+            );
+            // Moved from the 0 EV answer only within the std, unless the result says that the
+            // exposure could not be pinned (and names what is missing).
+            let [be, bse, bp, bsp] = base[i];
+            let within = (e - be).abs() <= se.max(bse) && (p - bp).abs() <= sp.max(bsp);
+            assert!(
+                within || warned(warn),
+                "{name} knot {i}: rho_e {e:.3} vs {be:.3} at 0 EV, no warning: {warn:?}"
+            );
+        }
+        if warned(warn) {
+            let w = warn.iter().find(|m| m.starts_with("no highlight")).unwrap();
+            assert!(
+                w.contains("colour chart") && w.contains("card") && w.contains("white balance"),
+                "{w}"
+            );
+        }
+    };
+    // Measured: rho_e 1.00 +- 1.00 at 0 and +1 EV, 0.86 +- 1.00 at -1 EV (the EXR's blue
+    // environment read as black hair), 0.22 +- 0.05 warm; every one warned `no highlight`.
+    check("0 EV", &base, &base_warn);
+    for (name, gain) in variants {
+        let (k, warn) = fit_without_reference(gain);
+        check(name, &k, &warn);
+    }
 }

@@ -580,7 +580,7 @@ pub fn run_fit_with(
             .fold(0.0f64, f64::max);
         if share < 0.15 || exposure_rel_std > 0.15 {
             warnings.push(format!(
-                "no highlight: exposure \"auto\" found no clear colourless R highlight (its share of the light is at most {:.0}%; exposure std {:.0}%): exposure and darkness are confounded, so the melanin is only as good as the exposure; give a reference patch or an exposure value",
+                "no highlight: exposure \"auto\" found no clear colourless R highlight (its share of the light is at most {:.0}%; exposure std {:.0}%): exposure and darkness are confounded, so the melanin is only as good as the exposure, and the photo's white balance is taken as the light's colour; what is missing is a colour chart, a grey or white card (`exposure.reference`), a flash or a known exposure value",
                 100.0 * share,
                 100.0 * exposure_rel_std
             ));
