@@ -319,6 +319,7 @@ fn objective(s: &Setup) -> Objective<'static> {
             rel_std: o.rel_std,
             light: t.light[o.bin].clone().expect("all bins built"),
             r_lobe: t.r_lobe[o.bin],
+            up: 0.0,
             weight: observation_weight(o.rel_std, o.pixels),
         })
         .collect();
@@ -399,6 +400,7 @@ proptest! {
             ambient: a,
             specular: k,
             depth: d,
+            env: Default::default(),
         };
         let back = obj.physical(&obj.encode(&ph));
         for (u, v) in back.rho_e.iter().chain(&back.rho_p).flatten().zip(ph.rho_e.iter().chain(&ph.rho_p).flatten()) {
