@@ -5,11 +5,13 @@
 use crate::binning::{
     depth_scales, needed_bins, observations, region_geometry, t_bins, BinSpec, RegionGeometry,
 };
+use crate::least_squares::{levenberg_marquardt, MAX_ITERS as LM_ITERS};
 use crate::objective::{
     knot_ts, ExposureModel, Layout, Objective, Observation, Physical, AMBIENT_PRIOR,
 };
 use crate::photo::Photo;
 use crate::solver::{lbfgs, solve, solve_with, FitOptions, MAX_ITERS};
+use crate::solver::{ranked_starts, start_bases};
 use crate::spec::{
     region_pixels, Ambient, Depth, Exposure, FitSpec, Light, PhotoEncoding, SpecError, Specular,
     DEFAULT_DEPTH,
@@ -682,8 +684,17 @@ pub fn run_fit_with(
 
 /// Nodes of the ambient quadrature on each side of the optimum, and their spacing in units of
 /// the Gauss-Newton std of ln(W / E): out to 3 std (the span of a Gaussian's weight to 0.3%).
-pub const AMBIENT_NODES: usize = 6;
-pub const AMBIENT_STEP: f64 = 0.5;
+/// One std apart: the trapezoid rule on an even grid integrates a smooth profile spectrally
+/// (for a Gaussian at spacing 1 std its relative error is about 2 exp(-2 pi^2) = 5e-9), so a
+/// finer grid adds fits, not accuracy; a jump between branches is located to half a step
+/// either way.
+pub const AMBIENT_NODES: usize = 3;
+pub const AMBIENT_STEP: f64 = 1.0;
+/// Levenberg-Marquardt iterations of a start's short run at a node (see [`ambient_marginal`]).
+pub const BRANCH_ITERS: usize = 6;
+/// A start's short run is continued while its cost is within this many noise levels s^2 of
+/// the warm branch's.
+pub const BRANCH_MARGIN: f64 = 1.0;
 /// While the outermost node still weighs more than this (relative to the best), up to
 /// [`AMBIENT_NODES`] more nodes on that side: the profile is wider than the linearisation said.
 pub const AMBIENT_TAIL: f64 = 0.01;
@@ -801,8 +812,9 @@ impl AmbientMarginal {
 /// trade-off (two minima of nearly equal cost), which no local covariance sees. Here, on a
 /// grid of ln(W / E) around the optimum (every [`AMBIENT_STEP`] of its Gauss-Newton std, out to
 /// [`AMBIENT_NODES`] steps each side and further while the profile is still high), the fit is
-/// redone with the ambient held (a warm start from the neighbouring node, and the quick solve
-/// of the light search from the deterministic starts), its cost gives the node's profile
+/// redone with the ambient held by Levenberg-Marquardt (least_squares.rs: the node fits are
+/// small least-squares problems it solves in a few steps) from a warm start at the
+/// neighbouring node and from the solver's two best deterministic starts, its cost gives the node's profile
 /// weight exp(-(dC_data / s^2 + dC_prior) / 2) (the data residuals in units of the noise level
 /// s, as in [`gauss_newton`]; the priors as they are: they are beliefs, not noise), and its
 /// conditional Gauss-Newton std the spread within the node. The profile, not a Laplace
@@ -855,22 +867,24 @@ pub fn ambient_marginal(
                 ..ph.clone()
             }))
         };
-        // The warm start follows the branch it is on; the light search's quick solve (its two
-        // best starts of the full fit's set, 40 iterations) finds the other side of the
-        // eumelanin / pheomelanin trade-off where the fit jumps there; the better of the two
-        // is run to convergence.
-        let (pw, cw, _) = lbfgs(&c, c.encode(&with_a(warm)), MAX_ITERS);
-        let q = solve(&c, &with_a(base), true);
-        let (p, cost) = if q.cost < cw {
-            let (pq, cq, _) = lbfgs(&c, q.params.clone(), MAX_ITERS);
-            if cq <= q.cost {
-                (pq, cq)
-            } else {
-                (q.params, q.cost)
+        // The warm start follows the branch it is on. The solver's two best deterministic starts
+        // find the other side of the eumelanin / pheomelanin trade-off where the fit jumps
+        // there: a short run each, continued to convergence only while it is within
+        // [`BRANCH_MARGIN`] of the warm branch (a start still far above after a few
+        // Gauss-Newton steps is in no valley that could win).
+        let (pw, cw, _) = levenberg_marquardt(&c, c.encode(&with_a(warm)), LM_ITERS);
+        let mut best = (pw, cw);
+        let starts = ranked_starts(&c, &start_bases(&c, &with_a(base)));
+        for (_, s0) in starts.into_iter().take(2) {
+            let (mut pq, mut cq, it) = levenberg_marquardt(&c, s0, BRANCH_ITERS);
+            if it >= BRANCH_ITERS && cq < best.1 + BRANCH_MARGIN * s2 {
+                (pq, cq, _) = levenberg_marquardt(&c, pq, LM_ITERS);
             }
-        } else {
-            (pw, cw)
-        };
+            if cq < best.1 {
+                best = (pq, cq);
+            }
+        }
+        let (p, cost) = best;
         let ph = c.physical(&p);
         let unc = gauss_newton(&c, &p);
         let std = |pheo: bool| -> Vec<Vec<f64>> {

@@ -14,6 +14,7 @@ pub mod compare;
 pub mod display;
 pub mod export;
 pub mod fit;
+pub mod least_squares;
 pub mod objective;
 pub mod orientation;
 pub mod photo;

@@ -230,56 +230,8 @@ pub fn solve(obj: &Objective, base: &Physical, quick: bool) -> Solution {
 /// [`solve`] with options: `opts.random_starts` seeded random starts besides the deterministic
 /// ones (module doc).
 pub fn solve_with(obj: &Objective, base: &Physical, quick: bool, opts: FitOptions) -> Solution {
-    let mut bases = vec![base.clone()];
-    if obj.layout.exposure.is_some() {
-        bases = exposure_candidates(obj, base);
-    }
-    if obj.layout.ambient.is_some() {
-        // The ambient level trades off against darkness too: start from a low and a high one.
-        bases = bases
-            .iter()
-            .flat_map(|b| {
-                [0.3, 3.0].map(|f| Physical {
-                    ambient: b.ambient * f,
-                    ..b.clone()
-                })
-            })
-            .collect();
-    }
-    if obj.layout.specular.is_some() {
-        // A dark observation below the model's R-lobe floor would invert to black hair, on the
-        // plateau where nothing depends on melanin: also start with a weaker R lobe.
-        bases = bases
-            .iter()
-            .flat_map(|b| {
-                [1.0, 0.8].map(|k| Physical {
-                    specular: k,
-                    ..b.clone()
-                })
-            })
-            .collect();
-    }
-    let mut starts: Vec<Vec<f64>> = Vec::new();
-    for b in &bases {
-        for boost in [0.0, 0.3] {
-            starts.push(obj.encode(&inversion_start(obj, b, boost)));
-        }
-        // A coarse grid of constant curves: the objective has local minima along the
-        // eumelanin / pheomelanin trade-off and a plateau for black hair.
-        for e in [0.05, 0.15, 0.3, 0.5] {
-            for p in [0.05, 0.2, 0.4] {
-                let mut ph = b.clone();
-                for r in 0..obj.layout.regions {
-                    ph.rho_e[r] = vec![e; obj.layout.knots];
-                    ph.rho_p[r] = vec![p; obj.layout.knots];
-                }
-                starts.push(obj.encode(&ph));
-            }
-        }
-    }
-    // Keep the most promising starts (cost at the start) to bound the time.
-    let mut scored: Vec<(f64, Vec<f64>)> = starts.into_iter().map(|p| (obj.cost(&p), p)).collect();
-    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let bases = start_bases(obj, base);
+    let mut scored = ranked_starts(obj, &bases);
     scored.truncate(if quick { 2 } else { 4 });
     // Two stages: a short run from each start, then the best one to convergence.
     let short = if quick { 40 } else { 50 };
@@ -320,6 +272,68 @@ pub fn solve_with(obj: &Objective, base: &Physical, quick: bool, opts: FitOption
         starts: n + opts.random_starts,
         random,
     }
+}
+
+/// The start bases of [`solve_with`]: `base` with the exposure candidates when the exposure is
+/// fitted, a low and a high ambient when it is fitted, a weaker R lobe when that is fitted.
+pub fn start_bases(obj: &Objective, base: &Physical) -> Vec<Physical> {
+    let mut bases = vec![base.clone()];
+    if obj.layout.exposure.is_some() {
+        bases = exposure_candidates(obj, base);
+    }
+    if obj.layout.ambient.is_some() {
+        // The ambient level trades off against darkness too: start from a low and a high one.
+        bases = bases
+            .iter()
+            .flat_map(|b| {
+                [0.3, 3.0].map(|f| Physical {
+                    ambient: b.ambient * f,
+                    ..b.clone()
+                })
+            })
+            .collect();
+    }
+    if obj.layout.specular.is_some() {
+        // A dark observation below the model's R-lobe floor would invert to black hair, on the
+        // plateau where nothing depends on melanin: also start with a weaker R lobe.
+        bases = bases
+            .iter()
+            .flat_map(|b| {
+                [1.0, 0.8].map(|k| Physical {
+                    specular: k,
+                    ..b.clone()
+                })
+            })
+            .collect();
+    }
+    bases
+}
+
+/// The starts of [`solve_with`] on `bases` (module doc), with their cost, lowest first.
+pub fn ranked_starts(obj: &Objective, bases: &[Physical]) -> Vec<(f64, Vec<f64>)> {
+    let mut starts: Vec<Vec<f64>> = Vec::new();
+    for b in bases {
+        for boost in [0.0, 0.3] {
+            starts.push(obj.encode(&inversion_start(obj, b, boost)));
+        }
+        // A coarse grid of constant curves: the objective has local minima along the
+        // eumelanin / pheomelanin trade-off and a plateau for black hair.
+        for e in [0.05, 0.15, 0.3, 0.5] {
+            for p in [0.05, 0.2, 0.4] {
+                let mut ph = b.clone();
+                for r in 0..obj.layout.regions {
+                    ph.rho_e[r] = vec![e; obj.layout.knots];
+                    ph.rho_p[r] = vec![p; obj.layout.knots];
+                }
+                starts.push(obj.encode(&ph));
+            }
+        }
+    }
+    // The most promising starts (cost at the start) first: the callers keep a few to bound the
+    // time.
+    let mut scored: Vec<(f64, Vec<f64>)> = starts.into_iter().map(|p| (obj.cost(&p), p)).collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored
 }
 
 /// Random start `index` under `seed` (module doc).
