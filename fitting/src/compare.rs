@@ -17,6 +17,7 @@ use crate::display::DisplayResponse;
 use crate::fit::FitState;
 use crate::photo::{save_atomic, Photo};
 use crate::rerender::RegionRerender;
+use rayon::prelude::*;
 
 /// Smoothing of both images before Delta E00, px.
 pub const SMOOTH_SIGMA: f64 = 2.0;
@@ -76,7 +77,6 @@ fn blur_masked(img: &[[f64; 3]], mask: &[bool], w: usize, h: usize, sigma: f64) 
         .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
         .collect();
     let pass = |src: &[[f64; 4]], horizontal: bool| -> Vec<[f64; 4]> {
-        use rayon::prelude::*;
         let mut out = vec![[0.0; 4]; w * h];
         out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
             for (x, o) in row.iter_mut().enumerate() {
@@ -143,6 +143,7 @@ pub fn region_images(state: &FitState, photo: &Photo, r: usize) -> RegionImages 
     let sp = blur_masked(&ph, &mask, rw, rh, SMOOTH_SIGMA);
     let sr = blur_masked(&pred, &mask, rw, rh, SMOOTH_SIGMA);
     let delta_e = (0..rw * rh)
+        .into_par_iter()
         .map(|i| {
             if mask[i] {
                 delta_e00(sp[i], sr[i])
@@ -166,12 +167,18 @@ pub fn region_images(state: &FitState, photo: &Photo, r: usize) -> RegionImages 
 pub fn quality(state: &FitState, photo: &Photo) -> Quality {
     let mut all: Vec<f64> = Vec::new();
     let mut regions = Vec::new();
-    for r in 0..state.regions.len() {
-        let v: Vec<f64> = region_images(state, photo, r)
-            .delta_e
-            .into_iter()
-            .filter(|v| v.is_finite())
-            .collect();
+    // The regions are independent: in parallel (collected in region order).
+    let per: Vec<Vec<f64>> = (0..state.regions.len())
+        .into_par_iter()
+        .map(|r| {
+            region_images(state, photo, r)
+                .delta_e
+                .into_iter()
+                .filter(|v| v.is_finite())
+                .collect()
+        })
+        .collect();
+    for v in per {
         regions.push(RegionQuality {
             delta_e00_per_pixel_mean: if v.is_empty() {
                 f64::NAN

@@ -1026,9 +1026,10 @@ impl FitState {
     /// exposure, ambient and depth): (pixel index, linear RGB).
     pub fn predict_pixels(&self, r: usize) -> Vec<(u32, [f64; 3])> {
         let ph = &self.physical;
+        use rayon::prelude::*;
         self.geometry[r]
             .pixels
-            .iter()
+            .par_iter()
             .map(|p| {
                 // The pixel's own light depth (its angle bin's, by the occlusion law, unless the
                 // spec gave one number).

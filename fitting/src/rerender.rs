@@ -383,7 +383,11 @@ pub fn rerender_regions(
     photo: &Photo,
     shading: &DualScattering,
 ) -> Result<Vec<RegionRerender>, String> {
+    use rayon::prelude::*;
+    // The regions are independent and each render's setup (geometry, BVH, density grids) is
+    // serial: rendering them in parallel keeps both cores busy. Same seeds, same images.
     (0..state.regions.len())
+        .into_par_iter()
         .map(|r| rerender_region(state, photo, r, shading))
         .collect()
 }
