@@ -57,12 +57,25 @@ pub struct Args {
     #[arg(long)]
     markdown: bool,
 
+    /// Time the fit command instead, per stage, on the bench spec (given light and light
+    /// "auto") and on a 21 MP JPEG with 2 regions; best of --repeats runs. --out writes the
+    /// JSON report (schema melanin-fit-bench/1).
+    #[arg(long, conflicts_with_all = ["plot", "quick", "explain", "keep", "markdown", "from", "bound"])]
+    fit: bool,
+
+    /// With --fit: print the JSON report instead of the table.
+    #[arg(long, requires = "fit")]
+    json: bool,
+
     /// Do not run: read a report written by --out, print its tables and draw --plot from it.
     #[arg(long, value_name = "BENCH.json", conflicts_with_all = ["out", "quick", "keep"])]
     from: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    if args.fit {
+        return run_fit(&args);
+    }
     if !(args.bound.is_finite() && (0.0..1.0).contains(&args.bound)) {
         return Err(CliError::usage(format!(
             "--bound must be in [0, 1), got {}",
@@ -116,4 +129,31 @@ pub fn run(args: Args) -> Result<(), CliError> {
         bench::table(&rep)
     };
     write_stdout(&text)
+}
+
+/// `--fit`: the fit command's stage table (src/fit_bench.rs).
+fn run_fit(args: &Args) -> Result<(), CliError> {
+    let data = args
+        .data
+        .clone()
+        .unwrap_or_else(melanin_eval::regress::default_data_dir);
+    let quiet = args.quiet;
+    let repeats = args.repeats as usize;
+    let cases = crate::fit_bench::run(&data, repeats, &mut |m| {
+        if !quiet {
+            let _ = writeln!(std::io::stderr(), "bench: {m}");
+        }
+    })?;
+    let report = crate::fit_bench::report(&cases, repeats);
+    let json =
+        serde_json::to_string_pretty(&report).map_err(|e| CliError::failure(e.to_string()))?;
+    if let Some(p) = &args.out {
+        melanin_render::atomic_file::write_bytes(p, json.as_bytes())
+            .map_err(|e| CliError::failure(format!("{}: {e}", p.display())))?;
+    }
+    write_stdout(&if args.json {
+        json + "\n"
+    } else {
+        crate::fit_bench::table(&cases)
+    })
 }

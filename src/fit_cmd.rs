@@ -138,6 +138,13 @@ fn build_spec(args: &Args) -> Result<FitSpec, CliError> {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
+    let (text, _) = run_timed(args)?;
+    write_stdout(&text)
+}
+
+/// The fit command without printing: its summary text (empty with --quiet) and its stages as
+/// (name, wall seconds), in the order --verbose prints them, the last one the total.
+pub fn run_timed(args: Args) -> Result<(String, Vec<(String, f64)>), CliError> {
     let t0 = Instant::now();
     let mut times: Vec<(String, f64)> = Vec::new();
     let spec = build_spec(&args)?;
@@ -241,8 +248,18 @@ pub fn run(args: Args) -> Result<(), CliError> {
     times.push(("write outputs".into(), t.elapsed().as_secs_f64()));
     bar.finish_and_clear();
 
+    let mut stages: Vec<(String, f64)> = times[..2].to_vec();
+    for (name, s) in &state.times {
+        stages.push((format!("fit: {name}"), *s));
+    }
+    stages.push(("fit itself (total of the fit: stages)".into(), fit_seconds));
+    if let Some(c) = fit_cpu {
+        stages.push(("fit itself, CPU seconds of this process".into(), c));
+    }
+    stages.extend(times[2..].iter().cloned());
+    stages.push(("total".into(), t0.elapsed().as_secs_f64()));
     if args.quiet {
-        return Ok(());
+        return Ok((String::new(), stages));
     }
     let mut out = String::new();
     for reg in &state.regions {
@@ -289,28 +306,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     if args.verbose {
         out += "stages (wall seconds):\n";
-        out += &format!("  {:<44} {:>8.3}\n", times[0].0, times[0].1);
-        out += &format!("  {:<44} {:>8.3}\n", times[1].0, times[1].1);
-        for (name, s) in &state.times {
-            out += &format!("  fit: {:<39} {:>8.3}\n", name, s);
+        for (name, s) in &stages {
+            out += &format!("  {name:<44} {s:>8.3}\n");
         }
-        out += &format!(
-            "  {:<44} {:>8.3}\n",
-            "fit itself (total of the fit: stages)", fit_seconds
-        );
-        if let Some(c) = fit_cpu {
-            out += &format!(
-                "  {:<44} {:>8.3}\n",
-                "fit itself, CPU seconds of this process", c
-            );
-        }
-        for (name, s) in &times[2..] {
-            out += &format!("  {:<44} {:>8.3}\n", name, s);
-        }
-        out += &format!("  {:<44} {:>8.3}\n", "total", t0.elapsed().as_secs_f64());
     }
     out += &format!("wrote {}\n", args.output.display());
-    write_stdout(&out)
+    Ok((out, stages))
 }
 
 /// The spread of the random starts' end points. Starts that end within a cost of 1 (delta

@@ -9,6 +9,7 @@
 mod bench_cmd;
 mod cli_error;
 mod export_cmd;
+mod fit_bench;
 mod fit_cmd;
 mod plan_cmd;
 mod regress_cmd;
