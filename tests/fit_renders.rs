@@ -213,7 +213,7 @@ fn dark_hair_std_is_honest_and_shrinks_as_hair_lightens() {
     }
 }
 
-/// The three Blender Cycles renders (data/cycles/renders holds the EXRs; another renderer and fibre
+/// The three Blender Cycles renders (data/cycles/renders holds them as EXR, PNG and JPEG; another renderer and fibre
 /// model: Chiang 2016 path traced through the swatch), in EXR, PNG and JPEG, fitted as a user
 /// would: the hair rectangle and the root / tip rows of CASE.json, the given sun, the 18% grey
 /// card, the sky's ambient ratio (0.03 / 3 = 0.01), 2 knots. Prints the table of docs/reference.md
@@ -221,15 +221,15 @@ fn dark_hair_std_is_honest_and_shrinks_as_hair_lightens() {
 /// known bias against Cycles (docs/reference.md, "Validation against Blender Cycles"): the card gives
 /// the exposure (truth 3) within 1% in every format, the three formats agree within 0.02 in rho at
 /// every knot (or within the reported std where that is larger), and every value and std is finite.
-/// Skipped (with a note) without the data.
+/// Skipped (with a note) when MELANIN_CYCLES_DIR names a folder without them.
 #[test]
 fn cycles_renders_fit_in_every_format() {
-    // MELANIN_CYCLES_DIR names the folder of the renders in EXR, PNG and JPEG (as tests/cycles_forward.rs).
+    // The bundled renders in EXR, PNG and JPEG; MELANIN_CYCLES_DIR names another folder of them.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let candidates: Vec<std::path::PathBuf> = std::env::var_os("MELANIN_CYCLES_DIR")
         .map(Into::into)
         .into_iter()
-        .chain([root.join("../shared/data/cycles")])
+        .chain([root.join("data/cycles/renders")])
         .collect();
     let Some(dir) = candidates
         .into_iter()
