@@ -993,9 +993,7 @@ fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, String> {
     }
     hair.sort_by(|a, b| a.total_cmp(b));
     let p99 = hair[(hair.len() as f64 * 0.99) as usize];
-    let l = glam::DVec3::from_array(case.light).normalize();
     // A Lambertian card facing the camera: L = albedo (E cos / pi + W) (the fitter's model).
-    let _ = l;
     let card_l = lambert_radiance(case, CARD_ALBEDO);
     // Expose so that neither the hair's 99th percentile nor the card is near clipping.
     let raw = (0.8 / p99).min(0.5 / card_l);

@@ -49,14 +49,7 @@ pub(super) fn shade_lights_by_counts(
                     continue;
                 }
                 let wi = light.direction;
-                let s = if settings.mode == Mode::Single {
-                    scene.shading.model.eval_at(wi, &sp)
-                } else {
-                    scene
-                        .shading
-                        .model
-                        .eval_at_masked(wi, &sp, scene.shading.direct_lobes)
-                };
+                let s = direct_single(scene, settings, wi, &sp);
                 let cos_i = (1.0 - wi.dot(hit.tangent).powi(2)).max(0.0).sqrt();
                 for c in 0..3 {
                     l[c] += light.irradiance[c] * d * s[c] * cos_i;
@@ -358,7 +351,7 @@ pub(super) fn light_response(
             return [0.0; 3];
         }
         let s = match h {
-            Some(_) => model.eval_at(wi, &scatter_point(u, wo, h, sigma)),
+            Some(_) => direct_single(scene, settings, wi, &scatter_point(u, wo, h, sigma)),
             None => model.eval_rgb(wi, wo, u, sigma),
         };
         let cos_i = (1.0 - wi.dot(u).powi(2)).max(0.0).sqrt();
@@ -368,11 +361,7 @@ pub(super) fn light_response(
         Some(_) => {
             // The direct fraction max(0, 1 - n) is 0 from one fibre on: no single term to shade.
             let single = if n < 1.0 {
-                model.eval_at_masked(
-                    wi,
-                    &scatter_point(u, wo, h, sigma),
-                    scene.shading.direct_lobes,
-                )
+                direct_single(scene, settings, wi, &scatter_point(u, wo, h, sigma))
             } else {
                 [0.0; 3]
             };
@@ -393,6 +382,22 @@ pub(super) fn hit_offset(scene: &RenderScene, hit: &Hit, wo: DVec3) -> Option<f6
         .model
         .shades_per_offset()
         .then(|| offset_from_normal(hit.tangent, wo, hit.point - hit.axis_point))
+}
+
+/// S per channel (1/sr) of the light from `wi` at the scattering point `sp` (at its offset h):
+/// every lobe in `single` mode, the planner's direct lobes in `dual` mode.
+fn direct_single(
+    scene: &RenderScene,
+    settings: &RenderSettings,
+    wi: DVec3,
+    sp: &ScatterPoint,
+) -> [f64; 3] {
+    let model = &scene.shading.model;
+    if settings.mode == Mode::Single {
+        model.eval_at(wi, sp)
+    } else {
+        model.eval_at_masked(wi, sp, scene.shading.direct_lobes)
+    }
 }
 
 fn scatter_point(u: DVec3, wo: DVec3, h: Option<f64>, sigma: [f64; 3]) -> ScatterPoint {
