@@ -8,9 +8,10 @@
 //! through a camera whose pixels are exactly the Cycles pixels of the crop. The aim is `path`
 //! within +-5 % per channel (Delta E00 <= 1) and `dual` within +-10 % (Delta E00 <= 2).
 //!
-//! Where it stands: `dual` meets its aim (within 8 %, Delta E00 <= 1.3). `path` is within 3 %
-//! on the dark crops and the ombre tip, and 7 % / 5 % / 2 % low on light blonde (Delta E00
-//! 1.1), so its bound below is 8 % (docs/reference.md, "Validation against Blender Cycles").
+//! The scene files take Cycles' fibre with Cycles' form of the cuticle tilt (`"tilt_side":
+//! "light"`, physics::chiang, "Cuticle tilt"): `path` is within 3.2 % per channel and Delta E00
+//! 0.6 on every crop, `dual` within 6.5 % and 0.6 (docs/reference.md, "Validation against
+//! Blender Cycles").
 #[path = "cycles_match/color.rs"]
 mod color;
 
@@ -125,12 +126,12 @@ fn check(mode: Mode, spp: u32, tol: f64, de_max: f64) {
 }
 
 #[test]
-fn path_mode_matches_cycles_within_8_percent() {
+fn path_mode_matches_cycles_within_5_percent() {
     let spp = std::env::var("MELANIN_SPP")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(64);
-    check(Mode::Path, spp, 0.08, 1.3);
+    check(Mode::Path, spp, 0.05, 1.0);
 }
 
 #[test]

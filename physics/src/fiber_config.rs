@@ -13,9 +13,11 @@
 //! Chiang's keys are pbrt-v3/v4's names for the `hair` material. Blender's Principled Hair BSDF
 //! uses the same numbers under other names: IOR = `eta`, Roughness = `beta_m`, Radial Roughness
 //! = `beta_n`, Offset = `alpha_deg` (degrees, positive moves the R highlight toward the root,
-//! in Blender as in pbrt). The Marschner keys are [`FiberSpec`]'s; Marschner's cuticle tilt
+//! in Blender as in pbrt). `tilt_side` says which angle the tilt rotates: `"view"` (the
+//! default, pbrt's form, energy-exact) or `"light"` (Blender Cycles 3.x's form; use it to match
+//! Cycles renders); see [`crate::chiang`], "Cuticle tilt". The Marschner keys are [`FiberSpec`]'s; Marschner's cuticle tilt
 //! `alpha_r_deg` has the opposite sign convention (negative is toward the root).
-use crate::chiang::{Chiang, ChiangParams};
+use crate::chiang::{Chiang, ChiangParams, TiltSide};
 use crate::fiber::Fiber;
 use crate::marschner::{FiberParams, FiberSpec, Marschner};
 use serde::{Deserialize, Serialize};
@@ -52,9 +54,11 @@ struct ChiangSpec {
     beta_n: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     alpha_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    tilt_side: Option<String>,
 }
 
-const CHIANG_KEYS: [&str; 4] = ["eta", "beta_m", "beta_n", "alpha_deg"];
+const CHIANG_KEYS: [&str; 5] = ["eta", "beta_m", "beta_n", "alpha_deg", "tilt_side"];
 const MARSCHNER_KEYS: [&str; 8] = [
     "eta",
     "alpha_r_deg",
@@ -130,12 +134,21 @@ impl FiberConfig {
                 Ok(FiberConfig::Marschner(s.to_params()?))
             }
             FiberConfig::Chiang(d) => {
+                if let Some(t) = rest.get("tilt_side").filter(|t| !t.is_string()) {
+                    return Err(format!(
+                        "`tilt_side` must be \"view\" or \"light\", got {t}"
+                    ));
+                }
                 let s: ChiangSpec = serde_json::from_value(rest).map_err(|e| e.to_string())?;
                 let p = ChiangParams {
                     eta: s.eta.unwrap_or(d.eta),
                     beta_m: s.beta_m.unwrap_or(d.beta_m),
                     beta_n: s.beta_n.unwrap_or(d.beta_n),
                     alpha: s.alpha_deg.map_or(d.alpha, f64::to_radians),
+                    tilt_side: match &s.tilt_side {
+                        None => d.tilt_side,
+                        Some(t) => TiltSide::from_name(t)?,
+                    },
                 };
                 p.validate()
                     .map_err(|e| e.replace("`alpha`", "`alpha_deg` (as radians)"))?;
@@ -158,6 +171,7 @@ impl FiberConfig {
                     beta_m: Some(p.beta_m),
                     beta_n: Some(p.beta_n),
                     alpha_deg: Some(p.alpha.to_degrees()),
+                    tilt_side: Some(p.tilt_side.name().to_string()),
                 })
                 .expect("plain numbers"),
             ),
@@ -259,6 +273,11 @@ mod tests {
             (json!({"model": "chiang", "beta_m": 2.0}), "beta_m"),
             (json!({"model": "chiang", "alpha_deg": 45}), "alpha_deg"),
             (json!({"model": "chiang", "eta": 1.0}), "eta"),
+            (
+                json!({"model": "chiang", "tilt_side": "cuticle"}),
+                "tilt_side",
+            ),
+            (json!({"model": "chiang", "tilt_side": 1}), "tilt_side"),
             (json!({"model": "chiang", "beta_r_deg": 8}), "beta_r_deg"),
             (json!({"model": "marschner", "beta_n": 0.3}), "beta_n"),
             (json!({"model": "marschner", "beta_r_deg": 0}), "beta_r"),
@@ -268,6 +287,19 @@ mod tests {
             let e = FiberConfig::from_json(&v).unwrap_err();
             assert!(e.contains(key), "{v}: {e}");
         }
+    }
+
+    #[test]
+    fn tilt_side_is_read_and_written() {
+        let c = FiberConfig::from_json(&json!({"model": "chiang", "tilt_side": "light"})).unwrap();
+        let FiberConfig::Chiang(p) = &c else {
+            panic!("{c:?}")
+        };
+        assert_eq!(p.tilt_side, TiltSide::Light);
+        assert_eq!(c.to_json()["tilt_side"], "light");
+        assert_eq!(FiberConfig::from_json(&c.to_json()).unwrap(), c);
+        let d = FiberConfig::from_json(&json!({"model": "chiang"})).unwrap();
+        assert_eq!(d.to_json()["tilt_side"], "view");
     }
 
     #[test]

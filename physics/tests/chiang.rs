@@ -2,14 +2,15 @@
 //! offset), the sampler against eval and pdf, reciprocity where the model has it and the
 //! size of its deviation elsewhere, finiteness, monotonicity in sigma_a, values computed by
 //! hand from the papers' equations, the factorised form, the far-field h-average against a
-//! brute-force reference, the offset convention and the sign of the cuticle tilt.
+//! brute-force reference, the offset convention, the sign of the cuticle tilt and the two
+//! forms of the tilt (pbrt's on the view, Cycles' on the light).
 use glam::DVec3;
 use melanin_physics::angles::{fresnel_dielectric, FiberAngles};
 use melanin_physics::chiang::azimuthal::{exit_azimuth, logistic_scale, TrimmedLogistic};
 use melanin_physics::chiang::longitudinal::{
     bessel_i0, ln_bessel_i0, longitudinal_v, variance_from_roughness,
 };
-use melanin_physics::chiang::{offset_from_normal, Chiang, ChiangParams};
+use melanin_physics::chiang::{offset_from_normal, Chiang, ChiangParams, TiltSide};
 use melanin_physics::fiber_model::{FiberModel, ScatterPoint};
 use melanin_physics::sampling::{uniform_sphere, Rng};
 use proptest::prelude::*;
@@ -114,12 +115,14 @@ fn validate_names_the_field_its_value_and_the_range() {
             beta_m: 0.01,
             beta_n: 1.0,
             alpha: deg(-30.0),
+            tilt_side: TiltSide::View,
         },
         ChiangParams {
             eta: 1.0001,
             beta_m: 1.0,
             beta_n: 0.01,
             alpha: deg(30.0),
+            tilt_side: TiltSide::Light,
         },
     ] {
         assert!(p.validate().is_ok(), "{p:?}");
@@ -869,5 +872,124 @@ fn masked_evaluation_at_an_offset_adds_up() {
                 }
             }
         }
+    }
+}
+
+fn light_tilted(beta_m: f64, alpha_deg: f64) -> Chiang {
+    Chiang::new(ChiangParams {
+        beta_m,
+        alpha: deg(alpha_deg),
+        tilt_side: TiltSide::Light,
+        ..ChiangParams::default()
+    })
+}
+
+/// Cycles' form of the tilt rotates the light angle: d'Eon's function is symmetric in its two
+/// angles, so M_k(theta_i, theta_r) of the light-tilted model is the view-tilted model's
+/// M_k with the angles swapped. Both peak at theta_i + theta_r = -tilt_k. Without a tilt the two
+/// forms are the same model.
+#[test]
+fn light_tilt_is_the_view_tilt_with_the_angles_swapped() {
+    let (light, view) = (light_tilted(0.3, 4.0), model(0.3, 0.3, 4.0));
+    let mut worst: f64 = 0.0;
+    for ti in [-80.0, -35.0, 0.0, 12.0, 60.0, 88.0] {
+        for tr in [-70.0, -10.0, 0.0, 25.0, 85.0] {
+            for k in 0..4 {
+                let a = light.longitudinal(k, deg(ti), deg(tr), 0.0);
+                let b = view.longitudinal(k, deg(tr), deg(ti), 0.0);
+                worst = worst.max((a - b).abs() / b.max(1e-300));
+            }
+        }
+    }
+    assert!(worst < 1e-12, "{worst}");
+    let (l0, v0) = (light_tilted(0.3, 0.0), model(0.3, 0.3, 0.0));
+    let mut rng = Rng::new(5, 5);
+    for _ in 0..200 {
+        let (wi, wo) = (
+            uniform_sphere(rng.uniform(), rng.uniform()),
+            uniform_sphere(rng.uniform(), rng.uniform()),
+        );
+        let p = point(wo, Some(2.0 * rng.uniform() - 1.0), [0.3, 0.6, 1.2]);
+        assert_eq!(l0.eval_at(wi, &p), v0.eval_at(wi, &p));
+    }
+    // The peak of M_R about theta_i + theta_r = -2 alpha, as with the view tilted.
+    let m = light_tilted(0.05, 3.0);
+    for tr in [-30.0, 0.0, 40.0] {
+        let peak = (0..=18_000)
+            .map(|k| -90.0 + 0.01 * k as f64)
+            .max_by(|a, b| {
+                let f = |ti: f64| m.longitudinal(0, deg(ti), deg(tr), 0.0);
+                f(*a).total_cmp(&f(*b))
+            })
+            .unwrap();
+        assert!((peak - (-6.0 - tr)).abs() < 1.0, "theta_r {tr}: {peak}");
+    }
+}
+
+/// The furnace of the light-tilted model (sigma_a = 0, far field): 1 +- 0.002 in the normal
+/// plane; away from it the tilted light angle leaves M_p no longer a unit density in
+/// theta_i and the furnace departs from 1 oddly in theta_r (what one side gains the other
+/// loses), by at most 3.5 % for |theta_r| <= 45 deg over the roughness range, as in Cycles.
+/// Toward grazing views it goes far from 1 (printed).
+#[test]
+fn light_tilt_furnace_is_one_in_the_normal_plane_and_odd_about_it() {
+    for bm in [0.1, 0.3, 0.9] {
+        let m = light_tilted(bm, 2.0);
+        let (nt, np) = if bm < 0.2 { (720, 360) } else { (240, 120) };
+        let f0 = furnace_far(&m, 0.0, nt, np);
+        assert!((f0 - 1.0).abs() < 0.002, "beta_m {bm} theta_r 0: {f0}");
+        for tr in [20.0, 45.0] {
+            let (fp, fm) = (
+                furnace_far(&m, deg(tr), nt, np),
+                furnace_far(&m, deg(-tr), nt, np),
+            );
+            println!(
+                "light-tilted furnace, beta_m {bm}: {fm:.4} at -{tr} deg, {fp:.4} at +{tr} deg"
+            );
+            assert!(
+                (fp - 1.0).abs() < 0.035 && (fm - 1.0).abs() < 0.035,
+                "beta_m {bm} theta_r +-{tr}: {fp} {fm}"
+            );
+            assert!(
+                ((fp - 1.0) + (fm - 1.0)).abs() < 0.005,
+                "beta_m {bm} theta_r +-{tr}: not odd, {fp} {fm}"
+            );
+        }
+        let grazing = furnace_far(&m, deg(89.0), nt, np);
+        println!("light-tilted furnace, beta_m {bm}: {grazing:.3} at theta_r = 89 deg");
+        assert!(grazing.is_finite() && grazing > 0.0);
+    }
+}
+
+/// With the light tilted the sampler still draws about the view-tilted lobe; its pdf is its own
+/// density, so eval cos / pdf averages to the integral of eval cos over the sphere (the path
+/// tracer's estimate is unbiased): 100 000 draws against the quadrature, within 4 standard
+/// errors, per offset and far field.
+#[test]
+fn light_tilt_sampling_is_unbiased() {
+    let m = light_tilted(0.3, 2.0);
+    let mut rng = Rng::new(11, 3);
+    for (tr, h) in [(20.0, Some(0.3)), (-65.0, Some(-0.8)), (40.0, None)] {
+        let p = point(dir(deg(tr), 0.4), h, [0.2, 0.5, 1.0]);
+        let (nt, np) = if h.is_some() { (400, 600) } else { (240, 240) };
+        let exact: f64 = sphere(nt, np, -PI, 2.0 * PI)
+            .iter()
+            .map(|&(t, ph, w)| w * t.cos() * m.eval_at(dir(t, ph), &p)[0])
+            .sum();
+        let n = 100_000;
+        let (mut sum, mut sum2) = (0.0, 0.0);
+        for _ in 0..n {
+            let wi = m.sample(&p, &mut rng).expect("a direction");
+            let x = m.eval_at(wi, &p)[0] * (1.0 - wi.dot(U).powi(2)).sqrt() / m.pdf(&p, wi);
+            sum += x;
+            sum2 += x * x;
+        }
+        let mean = sum / n as f64;
+        let se = ((sum2 / n as f64 - mean * mean) / n as f64).sqrt();
+        println!("theta_r {tr} h {h:?}: sampled {mean:.5} +- {se:.5}, quadrature {exact:.5}");
+        assert!(
+            (mean - exact).abs() < 4.0 * se + 1e-3 * exact,
+            "{mean} vs {exact}"
+        );
     }
 }

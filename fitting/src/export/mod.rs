@@ -266,6 +266,7 @@ pub fn renderer_fibre(config: Option<&FiberConfig>) -> RendererFibre {
                 beta_m: (beta_m_from_marschner(m.beta_r) * 1e6).round() / 1e6,
                 beta_n: defaults.beta_n,
                 alpha: (-m.alpha_r).clamp(-limit, limit),
+                tilt_side: defaults.tilt_side,
             };
             RendererFibre {
                 params,

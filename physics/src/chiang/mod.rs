@@ -10,10 +10,11 @@
 //! in 1/sr with the project's radiance convention ([`crate::fiber_model`]): a directional light
 //! of irradiance E makes the fibre send `L = E S cos(theta_i)` toward wo. (pbrt's f() is this
 //! S: it divides by the cosine to the ribbon normal and its integrator multiplies it back;
-//! Cycles' eval is S cos(theta_i) = sum M A N.) Every M_p is a unit density in theta_i against
-//! cos(theta_i) d theta_i and every N_p a unit density over the circle, so the white furnace
-//! `integral of S cos(theta_i) d omega_i` is sum_p A_p = 1 at sigma_a = 0, for every view and
-//! offset: the model conserves energy exactly.
+//! Cycles' eval is S cos(theta_i) = sum M A N.) Untilted, every M_p is a unit density in
+//! theta_i against cos(theta_i) d theta_i and every N_p a unit density over the circle, so the
+//! white furnace `integral of S cos(theta_i) d omega_i` is sum_p A_p = 1 at sigma_a = 0 for
+//! every view and offset; with the cuticle tilt that stays exact in pbrt's form of the tilt and
+//! holds near the normal plane in Cycles' (below, "Cuticle tilt").
 //!
 //! * [`longitudinal`]: M_p (d'Eon's function), its sampling, I0, the longitudinal roughness map.
 //! * [`attenuation`]: A_p, of the view angle theta_r and the offset h.
@@ -23,7 +24,7 @@
 //!
 //! # Lobes and their parameters
 //!
-//! | lobe k | path | variance of M | tilt of the view angle | peak of M at theta_i + theta_r | N |
+//! | lobe k | path | variance of M | tilt_k | peak of M at theta_i + theta_r | N |
 //! |---|---|---|---|---|---|
 //! | 0 | R   | v   | +2 alpha | -2 alpha | TL(phi - Phi(0, h)) |
 //! | 1 | TT  | v/4 | -alpha   | +alpha   | TL(phi - Phi(1, h)) |
@@ -33,15 +34,23 @@
 //! with v from beta_m ([`longitudinal::variance_from_roughness`]) and the logistic scale s from
 //! beta_n ([`azimuthal::logistic_scale`]).
 //!
-//! # Cuticle tilt (sign)
-//! The scales of the cuticle tilt the surface by alpha. As in pbrt, the tilt rotates the VIEW
-//! angle of each lobe, M_p(theta_i, theta_r + tilt_p), which keeps every M_p a normalised
-//! density in theta_i (and the furnace exactly 1); A_p and Phi use the untilted theta_r.
-//! With the tangent root -> tip, alpha > 0 puts the R highlight toward the ROOT: M_R peaks at
-//! theta_i + theta_r = -2 alpha (for light along the normal, the view at theta_r = -2 alpha).
-//! That is Blender Cycles' sign (its Offset of 2 deg; the project pinned its R highlight
-//! against Cycles' renders, docs/reference.md, "Validation against Blender Cycles") and Marschner's alpha_R = -alpha. TT and TRT move
-//! the other way, +alpha and +4 alpha. Test: `r_peak_follows_the_tilt_sign`.
+//! # Cuticle tilt
+//! The scales of the cuticle tilt the surface by alpha, and each lobe's M_p is d'Eon's function
+//! with one of its two angles rotated by tilt_k ([`TiltSide`]):
+//! * `View` (the default; pbrt-v3 and pbrt-v4): M_p(theta_i, theta_r + tilt_k). Every M_p stays
+//!   a unit density in theta_i, so the furnace is exactly 1 for every view.
+//! * `Light` (Blender Cycles 3.x): M_p(theta_i + tilt_k, theta_r). In the normal plane the
+//!   furnace is 1; away from it, it departs oddly in theta_r (within 3.5 % for |theta_r| <= 45
+//!   deg at alpha = 2 deg) and toward grazing views far from 1. In a swatch's long multiple-scattering paths the difference adds up: rendered in `path`
+//!   mode, light blonde reads 3-4 % darker with `View` than with `Light`, which is what Cycles
+//!   renders (docs/reference.md, "Validation against Blender Cycles").
+//!
+//! A, Phi and the 1/cos(theta_i) use the untilted angles in both. Sign: with the tangent
+//! root -> tip, alpha > 0 puts the R highlight toward the ROOT: M_R peaks at theta_i + theta_r
+//! = -2 alpha (for light along the normal, the view at theta_r = -2 alpha). That is Blender
+//! Cycles' sign (its Offset of 2 deg, pinned against Cycles' renders) and Marschner's
+//! alpha_R = -alpha; TT and TRT move the other way, +alpha and +4 alpha. pbrt-v3's code has
+//! the opposite sign for the same tangent. Test: `tilt_sign_puts_the_r_peak_at_minus_two_alpha`.
 //!
 //! # Offset h
 //! h = sin(gamma_o) in [-1, 1] is where the view ray meets the fibre; [`offset_from_normal`]
@@ -54,9 +63,9 @@
 //! [`FiberModel::sample`] follows the paper (and pbrt-v3's Sample_f): with the offset unknown
 //! it first draws h uniformly in [-1, 1] (the far field); it picks lobe k with probability
 //! proportional to sum_c weight_c A_k,c(h) (the path throughput `ScatterPoint::weight`),
-//! draws theta_i from d'Eon's lobe about the mirror of the lobe's TILTED view angle (the exact
-//! density M_k of eval; pbrt samples about the untilted view and rotates theta_i afterwards,
-//! which is close to but not exactly the M_k its pdf evaluates), and phi_i - phi_o from the
+//! draws theta_i from d'Eon's lobe about the mirror of the lobe's TILTED view angle (with
+//! `View` the density M_k of eval exactly; with `Light` one that peaks where eval's M_k does,
+//! so eval cos / pdf is then not constant but the estimate stays unbiased), and phi_i - phi_o from the
 //! trimmed logistic about Phi(k, h) (uniform for the residual lobe). [`FiberModel::pdf`] is
 //! the density of exactly that procedure: per offset in closed form, sum_k q_k M_k N_k; for
 //! the far field the mixture over h, sum_k M_k 1/2 int q_k(h) N_k(phi; h) dh, on the cell rule
@@ -102,6 +111,42 @@ pub struct ChiangParams {
     /// Cuticle tilt alpha, radians, |alpha| <= 30 deg (Cycles' Offset); alpha > 0 moves the R
     /// highlight toward the root (module doc, "Cuticle tilt").
     pub alpha: f64,
+    /// Which angle of M_p the tilt rotates (module doc, "Cuticle tilt").
+    pub tilt_side: TiltSide,
+}
+
+/// The angle of each lobe's M_p that the cuticle tilt rotates (module doc, "Cuticle tilt").
+/// Both put the lobe's peak at the same theta_i + theta_r; they differ away from it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TiltSide {
+    /// M_p(theta_i, theta_r + tilt_p), as pbrt-v3 and pbrt-v4: every M_p stays a unit density
+    /// in theta_i, so the white furnace is exactly 1 for every view.
+    #[default]
+    View,
+    /// M_p(theta_i + tilt_p, theta_r), as Blender Cycles 3.x: what the Cycles renders were made
+    /// with; the furnace is then 1 only near the fibre's normal plane.
+    Light,
+}
+
+impl TiltSide {
+    /// The name in scene and spec files (`"view"`, `"light"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TiltSide::View => "view",
+            TiltSide::Light => "light",
+        }
+    }
+
+    /// The side named `s`, or Err listing the names.
+    pub fn from_name(s: &str) -> Result<TiltSide, String> {
+        match s {
+            "view" => Ok(TiltSide::View),
+            "light" => Ok(TiltSide::Light),
+            _ => Err(format!(
+                "Chiang fibre parameter `tilt_side` = \"{s}\" is not known (valid: \"view\", \"light\")"
+            )),
+        }
+    }
 }
 
 impl Default for ChiangParams {
@@ -111,6 +156,7 @@ impl Default for ChiangParams {
             beta_m: 0.3,
             beta_n: 0.3,
             alpha: 2f64.to_radians(),
+            tilt_side: TiltSide::View,
         }
     }
 }
@@ -246,17 +292,31 @@ impl Chiang {
         self.cells
     }
 
-    /// The tilted (sin, cos) of the view angle for lobe k.
+    /// The tilted (sin, cos) of an angle (theta_i for eval, theta_r for the sampler) for lobe k.
     #[inline]
-    fn view_for(&self, k: usize, sin_r: f64, cos_r: f64) -> (f64, f64) {
+    fn tilt_for(&self, k: usize, sin: f64, cos: f64) -> (f64, f64) {
         let (st, ct) = self.tilt[k];
-        longitudinal::tilted(sin_r, cos_r, st, ct)
+        longitudinal::tilted(sin, cos, st, ct)
     }
 
-    /// M_k(theta_i, theta_r) of the lobe table (module doc) for the pair `g`.
+    /// M_k of eval for the pair `g` (module doc, "Cuticle tilt"): d'Eon's function of theta_i
+    /// and theta_r, one of them tilted by tilt_k.
     #[inline]
     fn m_lobe(&self, k: usize, g: &Pair) -> f64 {
-        let (so, co) = self.view_for(k, g.sr, g.cr);
+        match self.params.tilt_side {
+            TiltSide::View => self.m_sampled(k, g),
+            TiltSide::Light => {
+                let (si, ci) = self.tilt_for(k, g.si, g.ci);
+                longitudinal::longitudinal(si, ci, g.sr, g.cr, self.v[k], self.ln_norm[k])
+            }
+        }
+    }
+
+    /// The sampler's longitudinal density of lobe k (module doc, "Sampling"): d'Eon's function
+    /// of theta_i and the tilted view theta_r + tilt_k, a unit density in theta_i.
+    #[inline]
+    fn m_sampled(&self, k: usize, g: &Pair) -> f64 {
+        let (so, co) = self.tilt_for(k, g.sr, g.cr);
         longitudinal::longitudinal(g.si, g.ci, so, co, self.v[k], self.ln_norm[k])
     }
 
@@ -544,9 +604,9 @@ impl FiberModel for Chiang {
             k += 1;
             acc += q[k];
         }
-        // The longitudinal angle: d'Eon's lobe about the mirror of this lobe's tilted view,
-        // which is the density M_k of eval exactly (no tilt to undo afterwards).
-        let (so, co) = self.view_for(k, sr, cr);
+        // The longitudinal angle: d'Eon's lobe about the mirror of this lobe's tilted view
+        // (`m_sampled`, which peaks where eval's M_k does and is a unit density in theta_i).
+        let (so, co) = self.tilt_for(k, sr, cr);
         let (si, ci) = longitudinal::sample_longitudinal(
             so,
             co,
@@ -576,7 +636,7 @@ impl FiberModel for Chiang {
     fn pdf(&self, p: &ScatterPoint, wi: DVec3) -> f64 {
         let g = Pair::from_directions(wi, p.wo, p.tangent);
         let sec = Section::new(self.params.eta, g.sr, g.cr);
-        let m = [0, 1, 2, 3].map(|k| self.m_lobe(k, &g));
+        let m = [0, 1, 2, 3].map(|k| self.m_sampled(k, &g));
         if let Some(h) = p.h {
             let att = sec.attenuations(h, &p.sigma_a);
             let q = Chiang::lobe_probabilities(&att, p.weight);
@@ -645,13 +705,17 @@ impl FiberModel for Chiang {
         let v = self.v[k] + extra;
         let (si, ci) = theta_i.sin_cos();
         let (sr, cr) = theta_r.sin_cos();
-        let (so, co) = self.view_for(k, sr, cr.max(0.0));
+        let (ci, cr) = (ci.max(0.0), cr.max(0.0));
+        let ((si, ci), (sr, cr)) = match self.params.tilt_side {
+            TiltSide::View => ((si, ci), self.tilt_for(k, sr, cr)),
+            TiltSide::Light => (self.tilt_for(k, si, ci), (sr, cr)),
+        };
         let ln_norm = if extra == 0.0 {
             self.ln_norm[k]
         } else {
             longitudinal::ln_normalisation(v)
         };
-        longitudinal::longitudinal(si, ci.max(0.0), so, co, v, ln_norm)
+        longitudinal::longitudinal(si, ci, sr, cr, v, ln_norm)
     }
 
     fn geometry_factor(&self, theta_i: f64, _theta_r: f64) -> f64 {
