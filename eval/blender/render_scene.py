@@ -1,21 +1,32 @@
-"""Renders a melanin scene file in Blender Cycles with the materials of a `melanin export --to
-blender` script: the check that Blender draws an exported fit as `melanin render` does.
+"""Renders a melanin scene file in Blender Cycles: with the materials of a `melanin export --to
+blender` script (the check that Blender draws an exported fit as `melanin render` does), or
+with a Principled Hair BSDF built from the scene itself (`--material scene`: the comparison of
+the forward model with Cycles, bounce by bounce with `--bounces`).
 
     blender -b --factory-startup --python-exit-code 2 --python eval/blender/render_scene.py -- \
-        --scene data/cycles/scenes/ombre.json --export OUT.py --out PREFIX \
-        [--crop X,Y,W,H]... [--spp N] [--threads N] [--seed N]
+        --scene data/cycles/scenes/ombre.json (--export OUT.py | --material scene) --out PREFIX \
+        [--crop X,Y,W,H]... [--spp N] [--threads N] [--seed N] [--bounces N]
 
 From the scene file it takes the strands (`hair.file`, a Cem Yuksel .hair file, and
 `hair.radius` or the file's thickness), the orthographic camera, the directional lights
 (irradiance = the sun's Strength), the ambient (the world colour) and the image size. It adds
 the set of the bundled Cycles renders (data/cycles/README.md): a black diffuse backdrop at
-z = -5 that hides the sky from behind, and the two grey cards. The scene's regions, melanin and
-fibre are not used: the exported script makes the material and is run as
-`OUT.py -- --object melanin_hair`.
+z = -5 that hides the sky from behind, and the two grey cards.
+
+* `--export OUT.py`: the exported script makes the material (run as `OUT.py -- --object
+  melanin_hair`); the scene's regions and fibre are not used.
+* `--material scene`: Cycles' Principled Hair BSDF in its "Absorption coefficient" mode with
+  the scene's `fiber` (a Chiang fibre: IOR, Roughness, Radial Roughness, Offset; Coat 0) and
+  the sigma_a of its one region, which must have constant eumelanin and pheomelanin (the
+  absorption formula of docs/reference.md).
+* `--bounces N`: Cycles' total, glossy and transmission bounce limits (default 256, where
+  nothing is truncated). Cycles' N bounces are `melanin render --mode path` with
+  `render.max_bounces` N + 1 (that counts path vertices).
 
 Each --crop (Cycles pixels, origin top left) is rendered on its own, cropped to the border, to
-PREFIX_N.exr (linear, float); without --crop the whole image goes to PREFIX_0.exr. Numbers and
-axes are the scene's: 1 Blender unit = 1 scene unit (mm for the bundled swatch).
+PREFIX_N.exr (linear, float), and its mean linear RGB is printed; without --crop the whole
+image goes to PREFIX_0.exr. Numbers and axes are the scene's: 1 Blender unit = 1 scene unit
+(mm for the bundled swatch).
 """
 import json
 import math
@@ -32,7 +43,7 @@ HAIR_OBJECT = "melanin_hair"
 
 def options(argv):
     args = argv[argv.index("--") + 1:] if "--" in argv else []
-    o = {"crops": [], "spp": 64, "threads": 2, "seed": 0}
+    o = {"crops": [], "spp": 64, "threads": 2, "seed": 0, "bounces": 256}
     i = 0
     while i < len(args):
         key, value = args[i], args[i + 1] if i + 1 < len(args) else None
@@ -40,16 +51,22 @@ def options(argv):
             raise SystemExit("render_scene.py: %s needs a value" % key)
         if key == "--crop":
             o["crops"].append([int(v) for v in value.split(",")])
-        elif key in ("--scene", "--export", "--out"):
+        elif key in ("--scene", "--export", "--out", "--material"):
             o[key[2:]] = value
-        elif key in ("--spp", "--threads", "--seed"):
+        elif key in ("--spp", "--threads", "--seed", "--bounces"):
             o[key[2:]] = int(value)
         else:
             raise SystemExit("render_scene.py: unknown option %s" % key)
         i += 2
-    for k in ("scene", "export", "out"):
+    for k in ("scene", "out"):
         if k not in o:
             raise SystemExit("render_scene.py: --%s is required" % k)
+    if ("export" in o) == ("material" in o):
+        raise SystemExit("render_scene.py: give one of --export OUT.py and --material scene")
+    if o.get("material", "scene") != "scene":
+        raise SystemExit("render_scene.py: --material takes only `scene`")
+    if o["bounces"] < 0:
+        raise SystemExit("render_scene.py: --bounces must be >= 0")
     return o
 
 
@@ -152,7 +169,7 @@ def add_plane(name, centre, size, albedo):
     bpy.context.scene.collection.objects.link(obj)
 
 
-def build(scene_path, spp, threads, seed):
+def build(scene_path, spp, threads, seed, bounces):
     with open(scene_path) as f:
         spec = json.load(f)
     base = os.path.dirname(os.path.abspath(scene_path))
@@ -212,9 +229,9 @@ def build(scene_path, spp, threads, seed):
     sc.cycles.use_adaptive_sampling = False
     sc.cycles.use_denoising = False
     sc.cycles.seed = seed
-    sc.cycles.max_bounces = 256
-    sc.cycles.glossy_bounces = 256
-    sc.cycles.transmission_bounces = 256
+    sc.cycles.max_bounces = bounces
+    sc.cycles.glossy_bounces = bounces
+    sc.cycles.transmission_bounces = bounces
     sc.cycles.diffuse_bounces = 8
     sc.cycles.caustics_reflective = True
     sc.cycles.caustics_refractive = True
@@ -225,7 +242,44 @@ def build(scene_path, spp, threads, seed):
     sc.cycles_curves.shape = "THICK"
     sc.render.image_settings.file_format = "OPEN_EXR"
     sc.render.image_settings.color_depth = "32"
-    return sc
+    return sc, spec
+
+
+# The absorption formula: sigma_a per unit radius = K (rho_e^2 SIGMA_E + rho_p^2 SIGMA_P).
+K = 33.0
+SIGMA_E = (0.419, 0.697, 1.37)
+SIGMA_P = (0.187, 0.4, 1.05)
+
+
+def scene_material(spec):
+    """A Principled Hair BSDF ("Absorption coefficient") from the scene's fibre and its one
+    region of constant melanin, assigned to the hair."""
+    fiber = spec.get("fiber", {})
+    if fiber.get("model", "chiang") != "chiang":
+        raise SystemExit("render_scene.py: --material scene needs a Chiang fibre")
+    regions = spec.get("regions", [])
+    if len(regions) != 1:
+        raise SystemExit("render_scene.py: --material scene needs exactly one region")
+    rho_e, rho_p = regions[0].get("eumelanin"), regions[0].get("pheomelanin", 0.0)
+    if not all(isinstance(v, (int, float)) for v in (rho_e, rho_p)):
+        raise SystemExit("render_scene.py: --material scene needs constant eumelanin and pheomelanin")
+    sigma = [K * (rho_e ** 2 * e + rho_p ** 2 * p) for e, p in zip(SIGMA_E, SIGMA_P)]
+    mat = bpy.data.materials.new("melanin_scene_hair")
+    mat.use_nodes = True
+    nodes = mat.node_tree.nodes
+    nodes.remove(nodes["Principled BSDF"])
+    hair = nodes.new("ShaderNodeBsdfHairPrincipled")
+    hair.parametrization = "ABSORPTION"
+    hair.inputs["Absorption Coefficient"].default_value = sigma
+    hair.inputs["IOR"].default_value = fiber.get("eta", 1.55)
+    hair.inputs["Roughness"].default_value = fiber.get("beta_m", 0.3)
+    hair.inputs["Radial Roughness"].default_value = fiber.get("beta_n", 0.3)
+    hair.inputs["Offset"].default_value = math.radians(fiber.get("alpha_deg", 2.0))
+    hair.inputs["Coat"].default_value = 0.0
+    hair.inputs["Random Roughness"].default_value = 0.0
+    mat.node_tree.links.new(hair.outputs["BSDF"], nodes["Material Output"].inputs["Surface"])
+    bpy.data.objects[HAIR_OBJECT].data.materials.append(mat)
+    print("render_scene.py: material %s, sigma_a %s" % (mat.name, sigma))
 
 
 def apply_export(script):
@@ -252,13 +306,20 @@ def render(sc, crops, prefix):
         sc.render.border_min_y, sc.render.border_max_y = 1 - (y + h) / height, 1 - y / height
         sc.render.filepath = "%s_%d.exr" % (prefix, n)
         bpy.ops.render.render(write_still=True)
-        print("render_scene.py: wrote %s (crop %s)" % (sc.render.filepath, crop))
+        pixels = bpy.data.images.load(sc.render.filepath).pixels[:]
+        n = len(pixels) // 4
+        mean = [sum(pixels[c::4]) / n for c in range(3)]
+        print("render_scene.py: wrote %s (crop %s), mean linear RGB %.6f %.6f %.6f"
+              % (sc.render.filepath, crop, mean[0], mean[1], mean[2]))
 
 
 def main():
     o = options(sys.argv)
-    sc = build(o["scene"], o["spp"], o["threads"], o["seed"])
-    apply_export(o["export"])
+    sc, spec = build(o["scene"], o["spp"], o["threads"], o["seed"], o["bounces"])
+    if "export" in o:
+        apply_export(o["export"])
+    else:
+        scene_material(spec)
     render(sc, o["crops"], o["out"])
 
 
