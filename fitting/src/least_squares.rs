@@ -1,5 +1,5 @@
 //! Levenberg-Marquardt on the objective's residuals, for the many small refits of the ambient
-//! profile (fit.rs, `ambient_marginal`).
+//! profile (fit/ambient.rs, `ambient_marginal`).
 //!
 //! The cost is a plain sum of squares (objective.rs: `cost = sum r^2`), so a Gauss-Newton step
 //! uses its curvature directly. On the ill-conditioned valley along the eumelanin /

@@ -77,7 +77,7 @@ pub struct FitPlan {
     pub deep_cut: Option<f64>,
 }
 
-/// The fitter's rule for an identifiable knot (fit.rs warnings): within half a spacing of the
+/// The fitter's rule for an identifiable knot (fit/warnings.rs): within half a spacing of the
 /// observed range.
 fn identifiable(k: usize, knots: usize, t0: f64, t1: f64) -> bool {
     if knots <= 1 {

@@ -1,4 +1,4 @@
-//! Extreme photos through ingest (fitting/src/photo.rs) and the whole fit (fitting/src/fit.rs):
+//! Extreme photos through ingest (fitting/src/photo.rs) and the whole fit (fitting/src/fit/):
 //! all-black, all-white, saturated, 1x1, 16k-wide, NaN / Inf / negative / huge values in an EXR,
 //! empty and truncated files. Each must give an Err with a clear message or an Ok whose numbers
 //! are finite and whose problems are flagged (warnings, clipped counts, large std), never a
