@@ -489,7 +489,7 @@ lose up to the same absolute amount (last column above). No
 reciprocal scaling can avoid that: the light that row 60 deg must give up comes from
 theta_i ~ -55 deg.
 
-Dual scattering (physics/src/dual_scattering.rs) integrates this S through
+Dual scattering (physics/src/dual_scattering/) integrates this S through
 `Marschner::longitudinal` and `azimuthal_rgb`, so its table sees the normalisation. Its own
 cap of rows above 1 still triggers, but only on rows the normalisation holds at 1, and only by
 its quadrature error: the largest uncapped row is 1.0013 (theta -89 deg, beta_R 2.5 deg;

@@ -1,4 +1,4 @@
-//! Stress tests of Zinke 2008 dual scattering (physics/src/dual_scattering.rs) over random fibre
+//! Stress tests of Zinke 2008 dual scattering (physics/src/dual_scattering/) over random fibre
 //! parameters, table resolutions, inclinations, sigma_a (0 .. 1e6, NaN, negative) and fibre
 //! counts n (0 .. 1e3, +inf, NaN, negative): attenuations in [0, 1] with a_f + a_b <= 1,
 //! non-increasing in sigma_a; shifts finite, variances >= 0; A_b in [0, 5/8], Delta_b in

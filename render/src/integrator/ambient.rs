@@ -291,7 +291,7 @@ pub(super) fn ambient_n<const N: usize>(
         out[c] = av.a_b * o[0] + av.a_f * o[1];
         if dual {
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
-            // (dual_scattering.rs).
+            // (dual_scattering/).
             let big_a = if c == 1 {
                 bs_g.a_b
             } else {

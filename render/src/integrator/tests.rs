@@ -147,7 +147,7 @@ fn ambient_reference_per_channel(
         out[c] = av.a_b * o[0] + av.a_f * o[1];
         if mode == Mode::Dual {
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
-            // (dual_scattering.rs).
+            // (dual_scattering/).
             let bs = if c == 1 { bs_g } else { av.backscatter(ds.d_b) };
             out[c] += ds.d_b * 4.0 * bs.a_b * o[2];
         }
@@ -325,7 +325,7 @@ fn ambient_reference_scalar<const N: usize>(
         out[c] = av.a_b * o[0] + av.a_f * o[1];
         if dual {
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
-            // (dual_scattering.rs).
+            // (dual_scattering/).
             let bs = if c == 1 { bs_g } else { av.backscatter(ds.d_b) };
             out[c] += ds.d_b * 4.0 * bs.a_b * o[2];
         }
