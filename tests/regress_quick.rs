@@ -92,13 +92,13 @@ fn run_quick(tag: &str) -> (std::process::Output, Value, String) {
     (o, v, stdout)
 }
 
-/// Every quick case within its tolerance (eval/src/regress.rs module doc): rho within 0.02
+/// Every quick case within its tolerance (eval/src/regress/mod.rs module doc): rho within 0.02
 /// where the photo shows body colour, unless the fit's own std exceeds 0.02 and covers the error
 /// within 2 std ("undetermined": printed, counted, not a failure); dark hair and the case whose
 /// ambient is unknown to the fitter: truth within 2 std. Never loosen these bounds to pass.
 ///
 /// The suite's spec writer paints q_two_regions' masks inside the same inset crop of the hair
-/// as the one-region rectangles (regress.rs `spec_regions`): a mask that runs to the swatch's
+/// as the one-region rectangles (regress/photo.rs `spec_regions`): a mask that runs to the swatch's
 /// sparse outer edge, less shadowed than the fitter's occlusion law assumes, fits the blonde
 /// region too light (0.059 +- 0.006 for 0.08); inside the crop it fits 0.071, as the one-region
 /// blonde does.
