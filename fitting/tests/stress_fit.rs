@@ -1,4 +1,4 @@
-//! Stress tests of the fitter's inputs and objective (fitting/src/spec.rs, objective.rs,
+//! Stress tests of the fitter's inputs and objective (fitting/src/spec/, objective.rs,
 //! uncertainty.rs): the fit-spec parser on mutated shipped specs (data/fit_*.json) and random
 //! JSON (through the `fit_spec` fuzz body, fuzz/src/fitting_bodies.rs), and the objective over
 //! random parameter vectors, layouts, exposure models and observations, with the real forward

@@ -1,7 +1,7 @@
 //! Run time against error (`melanin bench`), in one run, for rendering and
 //! for fitting, and the measured saving and error of every skip the planners can make.
 //!
-//! **Render side.** Scenes from the regression suite's generator (regress.rs): a brown swatch
+//! **Render side.** Scenes from the regression suite's generator (regress/): a brown swatch
 //! under a front light with an ambient environment ("front"), the same swatch black ("dark"),
 //! and a generated head seen through a narrow camera ("head zoom", most strands out of view).
 //! Every setting is timed end to end as `melanin render` runs it (scene build: strands, BVH,
