@@ -1,12 +1,11 @@
 //! `melanin fit`: per-region eumelanin / pheomelanin and their root-to-tip curves from a photo.
-//! CLI glue only; the fit lives in melanin-fitting.
+//! CLI glue only: the arguments, the progress spinner and the exit codes; the fit to files lives
+//! in melanin-fitting's `pipeline`.
 
 use crate::cli_error::{write_stdout, CliError};
-use melanin_fitting::fit::{run_fit_with, FitState};
-use melanin_fitting::physics::RenderPhysics;
+use melanin_fitting::pipeline::{self, Outputs, PipelineError};
 use melanin_fitting::solver::FitOptions;
 use melanin_fitting::spec::FitSpec;
-use melanin_fitting::surrogate::{PixelPhysics, SurrogateConfig};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -146,7 +145,6 @@ pub fn run(args: Args) -> Result<(), CliError> {
 /// (name, wall seconds), in the order --verbose prints them, the last one the total.
 pub fn run_timed(args: Args) -> Result<(String, Vec<(String, f64)>), CliError> {
     let t0 = Instant::now();
-    let mut times: Vec<(String, f64)> = Vec::new();
     let spec = build_spec(&args)?;
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
@@ -155,28 +153,17 @@ pub fn run_timed(args: Args) -> Result<(String, Vec<(String, f64)>), CliError> {
         b.enable_steady_tick(Duration::from_millis(120));
         b
     };
-    bar.set_message("reading photo");
-    let t = Instant::now();
-    let photo =
-        melanin_fitting::fit::open_photo(&spec).map_err(|e| CliError::usage(e.to_string()))?;
-    times.push(("decode photo".into(), t.elapsed().as_secs_f64()));
-
-    bar.set_message("fibre model tables");
-    let t = Instant::now();
-    let params = RenderPhysics::params_from_spec(spec.fiber.as_ref()).map_err(CliError::usage)?;
-    let physics = RenderPhysics::new(params);
-    times.push((
-        "fibre model (dual-scattering table)".into(),
-        t.elapsed().as_secs_f64(),
-    ));
+    let mut progress = |message: &str| bar.set_message(message.to_string());
+    let inputs = pipeline::open_inputs(&spec, &mut progress).map_err(cli_error)?;
 
     let planned = bar.suspend(|| {
-        crate::plan_cmd::explain_fit(args.explain.as_deref(), &spec, &photo, &physics)
+        crate::plan_cmd::explain_fit(
+            args.explain.as_deref(),
+            &spec,
+            &inputs.photo,
+            &inputs.physics,
+        )
     })?;
-    let (spec, model): (&FitSpec, &dyn PixelPhysics) = planned
-        .as_ref()
-        .map_or((&spec, &physics), |p| (p.spec(), p.physics()));
-    let cpu0 = melanin_render::process_time::cpu_seconds();
     if args.starts > 1000 {
         return Err(CliError::usage(format!(
             "--starts {}: at most 1000",
@@ -187,171 +174,35 @@ pub fn run_timed(args: Args) -> Result<(String, Vec<(String, f64)>), CliError> {
         random_starts: args.starts,
         seed: args.seed,
     };
-    let mut state: FitState = run_fit_with(
-        spec,
-        &photo,
-        model,
-        SurrogateConfig::default(),
+    let outputs = Outputs {
+        fit: &args.output,
+        compare: args.compare.as_deref(),
+        plot: args.plot.as_deref(),
+    };
+    let run = pipeline::fit_to_files(
+        &spec,
+        &inputs,
+        planned.as_ref(),
         opts,
-        &mut |stage| bar.set_message(stage.to_string()),
+        &outputs,
+        &mut progress,
     )
-    .map_err(|e| CliError::usage(e.to_string()))?;
-    if let Some(p) = &planned {
-        p.finish(&mut state);
-    }
-    let fit_seconds = state.seconds;
-    let fit_cpu = melanin_render::process_time::cpu_seconds()
-        .zip(cpu0)
-        .map(|(a, b)| a - b);
-
-    bar.set_message("strand re-render");
-    let t = Instant::now();
-    // The fibre model's own dual-scattering table (the fit's spec built it), not the plan's
-    // surrogate cut.
-    // A fit whose re-render fails is still a fit: it is written with a warning and without the
-    // mean-colour figures; only the comparison image needs the re-render.
-    let (rerenders, rerender_error) =
-        match melanin_fitting::rerender::rerender_regions(&state, &photo, &physics.dual) {
-            Ok(v) => (v, None),
-            Err(e) => {
-                state.warnings.push(format!(
-                    "no re-render: {e}; quality has no mean-colour figures"
-                ));
-                (Vec::new(), Some(e))
-            }
-        };
-    times.push(("strand re-render".into(), t.elapsed().as_secs_f64()));
-
-    bar.set_message("quality");
-    let t = Instant::now();
-    let quality = melanin_fitting::compare::quality(&state, &photo).with_rerenders(&rerenders);
-    times.push(("quality (Delta E00)".into(), t.elapsed().as_secs_f64()));
-
-    let t = Instant::now();
-    if let Some(p) = &args.compare {
-        bar.set_message("compare image");
-        if let Some(e) = &rerender_error {
-            return Err(CliError::failure(format!(
-                "{}: the comparison image needs the strand re-render, which failed: {e}",
-                p.display()
-            )));
-        }
-        melanin_fitting::compare::write_compare(&state, &photo, &rerenders, p)
-            .map_err(CliError::failure)?;
-    }
-    if let Some(p) = &args.plot {
-        bar.set_message("plot");
-        melanin_fitting::plot::write_plot(&state, p).map_err(CliError::failure)?;
-    }
-    let doc = melanin_fitting::result::to_json(&state, &quality);
-    melanin_fitting::result::write_json(&doc, &args.output).map_err(CliError::failure)?;
-    times.push(("write outputs".into(), t.elapsed().as_secs_f64()));
+    .map_err(cli_error)?;
     bar.finish_and_clear();
 
-    let mut stages: Vec<(String, f64)> = times[..2].to_vec();
-    for (name, s) in &state.times {
-        stages.push((format!("fit: {name}"), *s));
-    }
-    stages.push(("fit itself (total of the fit: stages)".into(), fit_seconds));
-    if let Some(c) = fit_cpu {
-        stages.push(("fit itself, CPU seconds of this process".into(), c));
-    }
-    stages.extend(times[2..].iter().cloned());
+    let mut stages = run.stages(&inputs);
     stages.push(("total".into(), t0.elapsed().as_secs_f64()));
     if args.quiet {
         return Ok((String::new(), stages));
     }
-    let mut out = String::new();
-    for reg in &state.regions {
-        out += &format!("region \"{}\" ({} px):\n", reg.name, reg.pixels);
-        for k in 0..reg.knots_t.len() {
-            out += &format!(
-                "  t {:.2}: rho_e {:.3} +- {:.3}   rho_p {:.3} +- {:.3}\n",
-                reg.knots_t[k], reg.rho_e[k], reg.std_e[k], reg.rho_p[k], reg.std_p[k]
-            );
-        }
-    }
-    out += &format!(
-        "exposure {:.4} ({}), light ({:.2}, {:.2}, {:.2}) ({}), surrogate per-pixel Delta E00 mean {:.2}, p95 {:.2}\n",
-        doc.exposure.value,
-        doc.exposure.source,
-        state.light_dir.x,
-        state.light_dir.y,
-        state.light_dir.z,
-        state.light_source,
-        quality.delta_e00_per_pixel_mean,
-        quality.delta_e00_per_pixel_p95
-    );
-    if let Some(c) = &state.chart {
-        out += &format!(
-            "chart ({}): Delta E00 mean {:.2}, max {:.2} over {} patches; photo encoding {}\n",
-            c.kind,
-            c.mean_delta_e00,
-            c.max_delta_e00,
-            c.patches.iter().filter(|p| p.used).count(),
-            doc.photo_encoding
-        );
-    }
-    for (reg, rr) in state.regions.iter().zip(&rerenders) {
-        out += &format!(
-            "region \"{}\": region-mean colour against the strand re-render Delta E00 {:.2}\n",
-            reg.name, rr.delta_e00_mean_colour
-        );
-    }
-    if !state.random_starts.is_empty() {
-        out += &starts_summary(&state);
-    }
-    for w in &state.warnings {
-        out += &format!("warning: {w}\n");
-    }
-    if args.verbose {
-        out += "stages (wall seconds):\n";
-        for (name, s) in &stages {
-            out += &format!("  {name:<44} {s:>8.3}\n");
-        }
-    }
-    out += &format!("wrote {}\n", args.output.display());
+    let out = pipeline::summary(&run, &stages, args.verbose, &args.output);
     Ok((out, stages))
 }
 
-/// The spread of the random starts' end points. Starts that end within a cost of 1 (delta
-/// chi^2) of the best are "at the optimum" and their largest distance from the answer is
-/// printed per region and knot; starts whose cost is more than 25 (5 sigma) above are local
-/// stalls the data reject (typically on the black plateau, where the body colour is absorbed
-/// and the cost is flat), counted apart.
-fn starts_summary(state: &FitState) -> String {
-    let n = state.random_starts.len();
-    let at_opt: Vec<_> = state
-        .random_starts
-        .iter()
-        .filter(|s| s.cost - state.best_cost <= 1.0)
-        .collect();
-    let rejected = state
-        .random_starts
-        .iter()
-        .filter(|s| s.cost - state.best_cost > 25.0)
-        .count();
-    let mut out = format!(
-        "random starts: {n} (--seed {}); {} end at the optimum (cost within 1 of the best), {rejected} stall where the data reject them (cost > best + 25), {} in between\n",
-        state.random_seed,
-        at_opt.len(),
-        n - at_opt.len() - rejected
-    );
-    for (r, reg) in state.regions.iter().enumerate() {
-        for k in 0..reg.knots_t.len() {
-            let de = at_opt
-                .iter()
-                .map(|s| (s.rho_e[r][k] - reg.rho_e[k]).abs())
-                .fold(0.0f64, f64::max);
-            let dp = at_opt
-                .iter()
-                .map(|s| (s.rho_p[r][k] - reg.rho_p[k]).abs())
-                .fold(0.0f64, f64::max);
-            out += &format!(
-                "  \"{}\" t {:.2}: starts at the optimum within |d rho_e| {:.4} (std {:.3}), |d rho_p| {:.4} (std {:.3}) of the answer\n",
-                reg.name, reg.knots_t[k], de, reg.std_e[k], dp, reg.std_p[k]
-            );
-        }
+/// Bad input exits with 2, a failed write with 1.
+fn cli_error(e: PipelineError) -> CliError {
+    match e {
+        PipelineError::Input(m) => CliError::usage(m),
+        PipelineError::Write(m) => CliError::failure(m),
     }
-    out
 }

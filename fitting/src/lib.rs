@@ -6,7 +6,8 @@
 //! crop means -> [`solver`] (argmin) -> [`uncertainty`] -> [`result`] (`melanin-fit/1` JSON),
 //! [`rerender`] (the fit drawn as strands by melanin-render), [`compare`] (through the
 //! [`display`] response) and [`plot`] images; [`export`] turns a result into Blender, pbrt-v4
-//! and Mitsuba 3 materials.
+//! and Mitsuba 3 materials. [`pipeline`] runs the whole chain from a spec to the output files
+//! (`melanin fit`).
 
 pub mod binning;
 pub mod chart;
@@ -19,6 +20,7 @@ pub mod objective;
 pub mod orientation;
 pub mod photo;
 pub mod physics;
+pub mod pipeline;
 pub mod plan;
 pub mod plot;
 pub mod rerender;
