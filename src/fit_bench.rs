@@ -11,7 +11,7 @@ use crate::cli_error::CliError;
 use crate::fit_cmd;
 use clap::Parser;
 use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Side of the big-photo case, px (4608^2 = 21.2 MP).
 pub const BIG_SIDE: u32 = 4608;
@@ -184,7 +184,7 @@ fn scale_regions(spec: &mut Value, s: f64) {
     }
 }
 
-fn write(path: &PathBuf, v: &Value) -> Result<(), CliError> {
+fn write(path: &Path, v: &Value) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(v).map_err(|e| CliError::failure(e.to_string()))?;
     melanin_render::atomic_file::write_bytes(path, text.as_bytes())
         .map_err(|e| CliError::failure(format!("{}: {e}", path.display())))

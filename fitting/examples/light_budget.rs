@@ -15,6 +15,7 @@ use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::spec::FitSpec;
 use melanin_fitting::surrogate::SurrogateConfig;
 
+#[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     if a.len() < 4 {

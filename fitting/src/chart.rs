@@ -250,6 +250,7 @@ fn usable(m: &PatchMeasure, code: Option<f64>) -> bool {
 /// Fits the camera response to the chart in a photo decoded to codes (`Transfer::Code`): the
 /// patch means are codes in [0, 1]. Errors name the key and, for a chart out of order, the
 /// patches.
+#[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
 pub fn fit_chart_response(codes: &Photo, chart: &Chart) -> Result<ResponseFit, SpecError> {
     let meas = measure(codes, chart);
     let mut samples = Vec::new();
@@ -505,6 +506,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     fn calibration_recovers_gains_and_warns_on_a_bad_chart() {
         let gains = [0.9, 0.7, 0.5];
         let (photo, chart) = chart_photo(gains);

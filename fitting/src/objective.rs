@@ -723,6 +723,7 @@ pub fn environment_of(m: &crate::spec::ModelOptions) -> (Environment, (bool, boo
 /// A warning naming the fitted environment terms (`model.ambient_tint`, `ambient_front`,
 /// `ambient_up`) whose std `std_q` (the uncertainty vector's, same layout) is still more than
 /// half their prior's: the photo did not tell them apart, and their priors set them.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(a > b)` is true for NaN too, on purpose
 pub fn environment_unidentified(layout: &Layout, std_q: &[f64], ph: &Physical) -> Option<String> {
     let mut loose = Vec::new();
     let open = |i: usize, prior: f64| std_q.get(i).is_none_or(|s| !(*s <= 0.5 * prior));

@@ -99,6 +99,7 @@ impl Response {
     /// The inverse: the smallest code in [[`CODE_FLOOR`], 1] whose linear value reaches
     /// `linear` (1 when none does; the floor below its value). By bisection: the curve is
     /// non-decreasing but may be flat, so it has no closed inverse.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(a > b)` is true for NaN too, on purpose
     pub fn code(&self, linear: f64) -> f64 {
         if !(linear > self.linear(CODE_FLOOR)) {
             return CODE_FLOOR;

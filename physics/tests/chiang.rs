@@ -3,6 +3,7 @@
 //! size of its deviation elsewhere, finiteness, monotonicity in sigma_a, values computed by
 //! hand from the papers' equations, the factorised form, the far-field h-average against a
 //! brute-force reference, the offset convention and the sign of the cuticle tilt.
+#![allow(clippy::approx_constant)] // the sampling ranges of the property tests are rounded, not pi
 use glam::DVec3;
 use melanin_physics::angles::{fresnel_dielectric, FiberAngles};
 use melanin_physics::chiang::azimuthal::{exit_azimuth, logistic_scale, TrimmedLogistic};
@@ -663,6 +664,7 @@ fn factorised_form_equals_lobes_rgb() {
 /// dh by the midpoint rule on 20 000 points in gamma = asin(h) (dh = cos(gamma) dgamma: in
 /// gamma the integrand is smooth, the caustic and the ends of the exit ranges included), for
 /// sigma_a = [0, 0.1, 1, 10] at each azimuth of `phis`. Returns [phi][lobe][sigma].
+#[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
 fn brute_far_field(m: &Chiang, theta_o: f64, phis: &[f64]) -> Vec<[[f64; 4]; 4]> {
     let tl = TrimmedLogistic::new(m.logistic_scale());
     let eta = m.params().eta;

@@ -112,6 +112,7 @@ pub const SKY_DIRECTIONS: [[f64; 3]; 5] = [
 
 /// A Filmic-like display curve: a smoothstep in log2 of the linear value over 12 stops around
 /// mid grey (-7 to +5 stops from 0.18), monotone, 0 below and 1 above; 0.18 maps to 0.624.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(a > b)` is true for NaN too, on purpose
 pub fn filmic(linear: f64) -> f64 {
     if !(linear > 0.0) {
         return 0.0;

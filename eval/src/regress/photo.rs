@@ -119,6 +119,7 @@ pub(super) fn gauss(rng: &mut Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+#[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
 pub(super) fn write_photo(
     case: &Case,
     out: &RenderOutput,

@@ -229,6 +229,7 @@ impl CellRule {
     /// (eta' < 2: cos^2 gamma_c = (eta'^2 - 1) / 3, where dPhi_2/dgamma = 0). There Phi_2 folds
     /// back, and a node on the fold keeps each cell's Phi_2 monotone, so that the linear Phi of
     /// a cell reaches the extremum instead of cutting across it.
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     pub fn new(sec: &Section, cells: usize) -> CellRule {
         let k = cells.clamp(2, MAX_CELLS);
         let mut gamma: Vec<f64> = (0..=k)
@@ -362,6 +363,7 @@ impl CellRule {
 
     /// The far-field azimuthal factors Nbar_k (R, TT, TRT, residual; attenuation included,
     /// 1/rad) per channel at the azimuth `phi`, directly on this rule.
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     pub fn far_field<const C: usize>(
         &self,
         tl: &TrimmedLogistic,

@@ -267,6 +267,7 @@ impl FarFieldTable {
 
     /// The Catmull-Rom interpolation of the node values at (|theta|, |phi|).
     #[inline]
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     fn interpolate(&self, theta: f64, phi: f64) -> [f64; VALUES] {
         let t = (theta.abs() * self.inv_dt).min(self.n_t as f64);
         let i = (t as usize).min(self.n_t - 1);
@@ -314,6 +315,7 @@ fn catmull_rom(t: f64) -> [f64; 4] {
 /// no spread gives its mean with all the weight. Nodes are clamped into [-1, 1], where the
 /// moments of an interpolated table may put them a little outside.
 #[inline]
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(a > b)` is true for NaN too, on purpose
 pub fn gauss2(mu: &[f64; 4]) -> [(f64, f64); 2] {
     if !(mu[0] > 0.0) {
         return [(0.0, 0.0); 2];
@@ -359,6 +361,7 @@ impl ResidualTable {
     const COLS: usize = 64;
     const SIGMA_MAX: f64 = 64.0;
 
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     fn new(eta: f64, cells: usize) -> ResidualTable {
         let rows = Self::ROWS;
         let cols = Self::COLS;

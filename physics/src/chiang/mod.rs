@@ -573,6 +573,7 @@ impl FiberModel for Chiang {
         wi.try_normalize()
     }
 
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     fn pdf(&self, p: &ScatterPoint, wi: DVec3) -> f64 {
         let g = Pair::from_directions(wi, p.wo, p.tangent);
         let sec = Section::new(self.params.eta, g.sr, g.cr);

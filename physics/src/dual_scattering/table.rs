@@ -51,6 +51,7 @@ impl DualScatteringTable {
     /// Builds the table for `model` at resolution `res` (brought into range by
     /// [`TableResolution::sanitized`]), in parallel with rayon. The default resolution takes
     /// about 50 - 100 ms in release on two cores (module doc).
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     pub fn build<M: FiberModel + ?Sized>(model: &M, res: TableResolution) -> DualScatteringTable {
         let res = res.sanitized();
         let n_sigma = res.n_sigma;
