@@ -3,7 +3,7 @@
 //! region, with the path references' own noise measured from two seeds.
 //!
 //! ```text
-//! cargo run --release -p melanin-render --example bias_decompose -- [--size 96]
+//! cargo run --release -p melanin-eval --example bias_decompose -- [--size 96]
 //!     [--ortho-scale 5.625] [--ref-spp 512] [--dual-spp 256] [--cache DIR (default: the system temp dir/bias_cache)]
 //!     [--orders 4] [--rho-e 0.15 --rho-p 0.12] [--ambient-rays 1] [--straight 0]
 //! ```

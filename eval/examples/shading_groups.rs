@@ -3,7 +3,7 @@
 //! render; and the difference the grouping makes at convergence (its bias).
 //!
 //! ```text
-//! cargo run --release -p melanin-render --example shading_groups -- [--size 192]
+//! cargo run --release -p melanin-eval --example shading_groups -- [--size 192]
 //!     [--ortho-scale 11.25] [--conv-spp 128] [--max-spp 16] [--mode dual|single] [--repeats 3]
 //!     [--no-ambient] [--path-spp N]
 //! ```

@@ -2,7 +2,7 @@
 //! default) is brighter than with exact counts (`ambient_count: rays`) on a near-white swatch.
 //!
 //! ```text
-//! cargo run --release -p melanin-render --example ambient_counts -- [--rho 0.02] [--size 64] [--spp 2] [--hits 512] [--voxels 200000] [--dirs 16]
+//! cargo run --release -p melanin-eval --example ambient_counts -- [--rho 0.02] [--size 64] [--spp 2] [--hits 512] [--voxels 200000] [--dirs 16]
 //! ```
 //!
 //! data/swatch.json with rho_e = rho_p = --rho, the light off, a uniform ambient of 1 and a

@@ -1,7 +1,7 @@
 //! Where dual mode's time goes on the bench's crop: set-up parts and the image loop.
 //!
 //! ```text
-//! cargo run --release -p melanin-render --example dual_profile -- [--size 96] [--ortho-scale 5.625] [--spp 4]
+//! cargo run --release -p melanin-eval --example dual_profile -- [--size 96] [--ortho-scale 5.625] [--spp 4]
 //!     [--voxels N] [--no-ambient] [--components] [--full] [--ambient-dump FILE] [--ambient-compare FILE]
 //! ```
 //!
