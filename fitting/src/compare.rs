@@ -9,7 +9,11 @@
 //!   tables the fit used (a smooth mean radiance, no strand texture), against the photo pixel
 //!   by pixel. Both images are first smoothed over the region with a Gaussian of
 //!   [`SMOOTH_SIGMA`] px, normalised by the smoothed mask, because single pixels are strand
-//!   texture and noise, which a mean-radiance model does not try to match.
+//!   texture and noise, which a mean-radiance model does not try to match. A region of more
+//!   than [`QUALITY_MAX_PIXELS`] fitted pixels (a large photo) is measured on blocks of s x s
+//!   pixels, s = ceil(sqrt(pixels / QUALITY_MAX_PIXELS)): per block the photo's mean over its
+//!   fitted pixels and the mean prediction of every s-th fitted pixel, smoothed over
+//!   SMOOTH_SIGMA / s blocks; the figures are then per block.
 //!
 //! Colour difference: CIEDE2000 (the render crate's, palette) in CIELAB D65 of the linear values
 //! as they are in the photo (white = 1).
@@ -21,6 +25,10 @@ use rayon::prelude::*;
 
 /// Smoothing of both images before Delta E00, px.
 pub const SMOOTH_SIGMA: f64 = 2.0;
+
+/// The most fitted pixels of a region that the per-pixel Delta E00 visits one by one; larger
+/// regions are measured on blocks (module doc). Enough for a stable mean and 95th percentile.
+pub const QUALITY_MAX_PIXELS: usize = 250_000;
 
 /// Delta E00 statistics of a fit.
 #[derive(Clone, Debug, PartialEq)]
@@ -161,22 +169,95 @@ pub fn region_images(state: &FitState, photo: &Photo, r: usize) -> RegionImages 
     }
 }
 
+/// The block side s for a region of `pixels` fitted pixels (module doc): 1 up to
+/// `max_pixels` ([`QUALITY_MAX_PIXELS`] in [`quality`]).
+pub fn quality_block(pixels: usize, max_pixels: usize) -> usize {
+    if pixels <= max_pixels.max(1) {
+        1
+    } else {
+        (pixels as f64 / max_pixels.max(1) as f64).sqrt().ceil() as usize
+    }
+}
+
+/// The smoothed Delta E00 of region r on blocks of `s` x `s` pixels (module doc), one value
+/// per block that holds a fitted pixel and a prediction.
+fn block_delta_e(state: &FitState, photo: &Photo, r: usize, s: usize) -> Vec<f64> {
+    let w = photo.width;
+    let [x0, y0, rw, rh] = crate::rerender::region_rect(state, r).unwrap_or([0, 0, 1, 1]);
+    let (gw, gh) = (rw.div_ceil(s), rh.div_ceil(s));
+    let block = |idx: u32| {
+        let (x, y) = (idx as usize % w - x0, idx as usize / w - y0);
+        (y / s) * gw + x / s
+    };
+    let mut ph = vec![[0.0; 4]; gw * gh];
+    for p in &state.geometry[r].pixels {
+        let (x, y) = (p.index as usize % w, p.index as usize / w);
+        let v = photo.at(x, y);
+        if v.iter().all(|c| c.is_finite()) {
+            let b = &mut ph[block(p.index)];
+            for c in 0..3 {
+                b[c] += v[c];
+            }
+            b[3] += 1.0;
+        }
+    }
+    let mut pr = vec![[0.0; 4]; gw * gh];
+    for (idx, v) in state.predict_pixels_every(r, s) {
+        let b = &mut pr[block(idx)];
+        for c in 0..3 {
+            b[c] += v[c];
+        }
+        b[3] += 1.0;
+    }
+    let mask: Vec<bool> = (0..gw * gh)
+        .map(|i| ph[i][3] > 0.0 && pr[i][3] > 0.0)
+        .collect();
+    let mean = |v: &[[f64; 4]]| -> Vec<[f64; 3]> {
+        v.iter()
+            .zip(&mask)
+            .map(|(b, &m)| {
+                if m {
+                    [b[0] / b[3], b[1] / b[3], b[2] / b[3]]
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect()
+    };
+    let sigma = SMOOTH_SIGMA / s as f64;
+    let sp = blur_masked(&mean(&ph), &mask, gw, gh, sigma);
+    let sr = blur_masked(&mean(&pr), &mask, gw, gh, sigma);
+    (0..gw * gh)
+        .into_par_iter()
+        .filter(|&i| mask[i])
+        .map(|i| delta_e00(sp[i], sr[i]))
+        .collect()
+}
+
 /// Surrogate per-pixel Delta E00 over all fitted pixels (mean and 95th percentile) and per
-/// region (mean); the regions' mean-colour figures are left unset (see
-/// [`Quality::with_rerenders`]).
+/// region (mean); per block on large regions (module doc); the regions' mean-colour figures
+/// are left unset (see [`Quality::with_rerenders`]).
 pub fn quality(state: &FitState, photo: &Photo) -> Quality {
+    quality_within(state, photo, QUALITY_MAX_PIXELS)
+}
+
+/// [`quality`] with `max_pixels` in place of [`QUALITY_MAX_PIXELS`].
+pub fn quality_within(state: &FitState, photo: &Photo, max_pixels: usize) -> Quality {
     let mut all: Vec<f64> = Vec::new();
     let mut regions = Vec::new();
     // The regions are independent: in parallel (collected in region order).
     let per: Vec<Vec<f64>> = (0..state.regions.len())
         .into_par_iter()
-        .map(|r| {
-            region_images(state, photo, r)
-                .delta_e
-                .into_iter()
-                .filter(|v| v.is_finite())
-                .collect()
-        })
+        .map(
+            |r| match quality_block(state.geometry[r].pixels.len(), max_pixels) {
+                1 => region_images(state, photo, r)
+                    .delta_e
+                    .into_iter()
+                    .filter(|v| v.is_finite())
+                    .collect(),
+                s => block_delta_e(state, photo, r, s),
+            },
+        )
         .collect();
     for v in per {
         regions.push(RegionQuality {

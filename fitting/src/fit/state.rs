@@ -104,11 +104,18 @@ impl FitState {
     /// Per-pixel prediction of region r (the surrogate's pixel model with the fitted melanin,
     /// exposure, ambient and depth): (pixel index, linear RGB).
     pub fn predict_pixels(&self, r: usize) -> Vec<(u32, [f64; 3])> {
+        self.predict_pixels_every(r, 1)
+    }
+
+    /// [`FitState::predict_pixels`] for every `step`-th pixel of region r (in the region's
+    /// pixel order, the first included; `step` 0 is read as 1): the same values, on a subset.
+    pub fn predict_pixels_every(&self, r: usize, step: usize) -> Vec<(u32, [f64; 3])> {
         let ph = &self.physical;
         use rayon::prelude::*;
         self.geometry[r]
             .pixels
             .par_iter()
+            .step_by(step.max(1))
             .map(|p| {
                 // The pixel's own light depth (its angle bin's, by the occlusion law, unless the
                 // spec gave one number).
