@@ -35,9 +35,26 @@ pub fn levenberg_marquardt(
     p0: Vec<f64>,
     max_iters: usize,
 ) -> (Vec<f64>, f64, usize) {
+    levenberg_marquardt_to(obj, p0, max_iters, COST_TOL)
+}
+
+/// [`levenberg_marquardt`] stopping once the undamped step predicts a decrease below `tol`
+/// (absolute, in the cost's units of squared noise levels) instead of [`COST_TOL`].
+pub fn levenberg_marquardt_to(
+    obj: &Objective,
+    p0: Vec<f64>,
+    max_iters: usize,
+    tol: f64,
+) -> (Vec<f64>, f64, usize) {
     let c0 = obj.cost(&p0);
     let bounded = knot_mask(obj);
-    let (q, _, iters) = minimise(|q| obj.residuals_q(q), obj.to_q(&p0), &bounded, max_iters);
+    let (q, _, iters) = minimise_to(
+        |q| obj.residuals_q(q),
+        obj.to_q(&p0),
+        &bounded,
+        max_iters,
+        tol,
+    );
     let p = to_p(&q, &bounded);
     let c = obj.cost(&p);
     if c.is_finite() && c <= c0 {
@@ -58,6 +75,17 @@ pub fn minimise(
     q0: Vec<f64>,
     bounded: &[bool],
     max_iters: usize,
+) -> (Vec<f64>, f64, usize) {
+    minimise_to(residuals, q0, bounded, max_iters, COST_TOL)
+}
+
+/// [`minimise`] with the stopping tolerance `tol` in place of [`COST_TOL`].
+pub fn minimise_to(
+    residuals: impl Fn(&[f64]) -> Vec<f64>,
+    q0: Vec<f64>,
+    bounded: &[bool],
+    max_iters: usize,
+    tol: f64,
 ) -> (Vec<f64>, f64, usize) {
     let mut q = q0;
     for (v, &b) in q.iter_mut().zip(bounded) {
@@ -91,7 +119,7 @@ pub fn minimise(
         let g = g_all.select_rows(&free);
         // The undamped step's predicted decrease g^T (J^T J)^-1 g: below the tolerance the
         // bottom is reached (a small gain of a heavily damped step is not).
-        if damped_solve(&jtj, &g, 1e-12).is_some_and(|d| d.dot(&g) < COST_TOL) {
+        if damped_solve(&jtj, &g, 1e-12).is_some_and(|d| d.dot(&g) < tol) {
             break;
         }
         let mut accepted = false;
