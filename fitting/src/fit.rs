@@ -10,7 +10,7 @@ use crate::objective::{
     knot_ts, ExposureModel, Layout, Objective, Observation, Physical, AMBIENT_PRIOR,
 };
 use crate::photo::Photo;
-use crate::solver::{lbfgs, solve, solve_with, FitOptions, MAX_ITERS};
+use crate::solver::{lbfgs, solve_with, FitOptions, MAX_ITERS};
 use crate::solver::{ranked_starts, start_bases};
 use crate::spec::{
     region_pixels, Ambient, Depth, Exposure, FitSpec, Light, PhotoEncoding, SpecError, Specular,
@@ -93,6 +93,8 @@ pub struct FitState {
     /// The light direction used (camera space) and how it was known.
     pub light_dir: DVec3,
     pub light_source: &'static str,
+    /// Light "auto": the search's spread and counts (None for a given light).
+    pub light_search: Option<crate::light_search::SearchReport>,
     /// "value", "reference", "chart" or "highlights".
     pub exposure_source: &'static str,
     /// What the chart said (exposure "chart"): gains, per-patch residuals.
@@ -122,21 +124,10 @@ pub struct FitState {
     pub noise: f64,
 }
 
-/// Light directions tried for light "auto": the view axis and rings every 12 degrees from it up
-/// to 72, every 22.5 degrees of azimuth (97 directions, all on the camera's side). The grid is
-/// fine because a swatch's cost changes fast with the light: on a 45-degree grid the directions
-/// near the true light scored worse than wrong ones, and the spread over the "equally good"
-/// candidates missed the truth.
+/// Light directions tried for light "auto" (camera space, see
+/// [`crate::light_search::fine_grid`]).
 pub fn light_candidates() -> Vec<DVec3> {
-    let mut v = vec![DVec3::Z];
-    for ring in 1..=6 {
-        let p = (12.0 * ring as f64).to_radians();
-        for k in 0..16 {
-            let az = (k as f64 * 22.5).to_radians();
-            v.push(DVec3::new(p.sin() * az.cos(), p.sin() * az.sin(), p.cos()));
-        }
-    }
-    v
+    crate::light_search::fine_grid()
 }
 
 /// The photo of a spec, decoded by its `photo_encoding`: with "chart", the stored codes
@@ -307,14 +298,8 @@ pub fn run_fit_with(
                 ..config.coarse()
             };
             let amb_c = build_ambient(physics, coarse);
-            let mut scored = Vec::new();
-            let debug = std::env::var_os("MELANIN_FIT_DEBUG").is_some();
-            for d in light_candidates() {
-                let tc = Instant::now();
+            let search = crate::light_search::search(|d, warm| {
                 let tabs = build_tables_with_ambient(physics, d, &needed, coarse, amb_c.clone());
-                if debug {
-                    eprintln!("light {d:.2?}: tables {:.3} s", tc.elapsed().as_secs_f64());
-                }
                 let obs = observations(&prep.bins, &tabs);
                 let mut obj = Objective::new(
                     obs,
@@ -329,27 +314,15 @@ pub fn run_fit_with(
                 if depth_law {
                     obj.set_depth_scales(depth_scales(&prep.bins, &tabs));
                 }
-                let ts = Instant::now();
-                let sol = solve(&obj, &base_for(&obj), true);
-                if debug {
-                    eprintln!(
-                        "  solve {:.3} s, cost {:.3}, {} iterations",
-                        ts.elapsed().as_secs_f64(),
-                        sol.cost,
-                        sol.iterations
-                    );
-                }
-                let ph = obj.physical(&sol.params);
-                scored.push((sol.cost, d, ph));
-            }
-            scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let best = scored[0].1;
+                crate::light_search::fit_direction(&obj, &base_for(&obj), warm)
+            });
+            let best = search.best().dir;
             stage(
-                "light search (97 directions, coarse tables)",
+                "light search (coarse to fine, coarse tables)",
                 &mut t,
                 &mut times,
             );
-            (best, "fitted", Some(scored))
+            (best, "fitted", Some(search))
         }
     };
 
@@ -461,53 +434,13 @@ pub fn run_fit_with(
             t_max: g.t_max,
         });
     }
-    // Light "auto": the melanin of every candidate light whose coarse cost is within 2 sigma
-    // (delta chi^2 < 4 in units of the noise level) of the best widens the std: the spread of
-    // plausible lights is part of the uncertainty.
-    if let Some(scored) = &search {
-        let s2 = unc.noise * unc.noise;
-        let best_cost = scored[0].0;
-        let plausible: Vec<&(f64, DVec3, Physical)> = scored
-            .iter()
-            .filter(|c| (c.0 - best_cost) / s2 < 4.0)
-            .collect();
-        if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
-            for c in scored.iter() {
-                eprintln!(
-                    "cand {:.2?} cost {:.2} dchi2 {:.2} rho_e {:.3?} rho_p {:.3?}",
-                    c.1,
-                    c.0,
-                    (c.0 - best_cost) / s2,
-                    c.2.rho_e,
-                    c.2.rho_p
-                );
-            }
-            eprintln!("final rho_e {:.3?} noise {}", ph.rho_e, unc.noise);
-        }
-        for (r, reg) in regions.iter_mut().enumerate() {
-            for k in 0..spec.knots {
-                let spread = |f: &dyn Fn(&Physical) -> f64| {
-                    plausible
-                        .iter()
-                        .map(|c| (f(&c.2) - f(&ph)).abs())
-                        .fold(0.0f64, f64::max)
-                        / 2.0
-                };
-                let se = spread(&|p: &Physical| p.rho_e[r][k]);
-                let sp = spread(&|p: &Physical| p.rho_p[r][k]);
-                reg.std_e[k] = reg.std_e[k].hypot(se).min(1.0);
-                reg.std_p[k] = reg.std_p[k].hypot(sp).min(1.0);
-            }
-        }
-        warnings.push(format!(
-            "light fitted (light \"auto\"): direction ({:.2}, {:.2}, {:.2}); {} of {} candidate directions fit about as well, and their spread is included in the std",
-            light_dir.x,
-            light_dir.y,
-            light_dir.z,
-            plausible.len(),
-            scored.len()
-        ));
-    }
+    // Light "auto": the spread of the plausible lights widens the std (light_search.rs).
+    let light_search = search.as_ref().map(|search| {
+        let (report, warning) =
+            search.widen_std(&mut regions, &ph, light_dir, unc.noise * unc.noise);
+        warnings.push(warning);
+        report
+    });
     let exposure_rel_std = layout.exposure.map(|i| unc.std_q[i]).unwrap_or(0.0);
     let ambient_log_std = marginal
         .as_ref()
@@ -658,6 +591,7 @@ pub fn run_fit_with(
         observations: observations_rep,
         light_dir,
         light_source,
+        light_search,
         exposure_source,
         chart,
         decoding: match &photo.transfer {

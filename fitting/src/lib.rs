@@ -15,6 +15,7 @@ pub mod display;
 pub mod export;
 pub mod fit;
 pub mod least_squares;
+pub mod light_search;
 pub mod objective;
 pub mod orientation;
 pub mod photo;
