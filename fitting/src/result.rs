@@ -26,7 +26,9 @@
 //!                  "end_slopes": [s0, s1]}                      only with photo_encoding "chart"
 //!   },
 //!   "white_balance": [r, g, b],
-//!   "light": {"direction": [x, y, z], "source": "given" | "flash" | "fitted"},
+//!   "light": {"direction": [x, y, z], "source": "given" | "flash" | "fitted",
+//!             "spread_deg": a, "directions_plausible": n, "directions_scored": m},
+//!                                                               the last three with light "auto"
 //!   "ambient": a, "ambient_fit": {"source": "given" | "fitted", "log_std": s}, "depth": D,
 //!   "specular": k,
 //!   "loss": L, "iterations": N, "seconds": S,
@@ -149,6 +151,16 @@ pub const RESPONSE_CODES: [f64; 12] = [
 pub struct LightJson {
     pub direction: [f64; 3],
     pub source: &'static str,
+    /// Light "auto": the largest angle, degrees, between the chosen direction and a direction
+    /// that fits about as well (light_search.rs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spread_deg: Option<f64>,
+    /// Light "auto": how many directions fit about as well (the chosen one included), and how
+    /// many the search scored.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub directions_plausible: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub directions_scored: Option<usize>,
 }
 
 /// Delta E00 of the fit against the photo (compare.rs).
@@ -352,6 +364,9 @@ pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
         light: LightJson {
             direction: [r6(d.x), r6(d.y), r6(d.z)],
             source: state.light_source,
+            spread_deg: state.light_search.as_ref().map(|r| r6(r.spread_deg)),
+            directions_plausible: state.light_search.as_ref().map(|r| r.plausible),
+            directions_scored: state.light_search.as_ref().map(|r| r.scored),
         },
         ambient: r6(state.physical.ambient),
         ambient_fit: AmbientJson {
