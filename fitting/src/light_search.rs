@@ -17,12 +17,16 @@
 //!   spread stays honest), while directions far worse than the best are never refined. Each
 //!   round's directions are scored in parallel. Every direction is fitted on the coarse
 //!   tables by Levenberg-Marquardt to [`SEARCH_TOL`] ([`fit_direction`]); the ambient tables,
-//!   which do not depend on the light, are built once (fit.rs).
+//!   which do not depend on the light, are built once (fit/run.rs, the call site).
 //! * **Prior**: [`prior_penalty`], a weak preference for a light above and in front of the hair
-//!   (a photograph's key light), added to the fit's chi^2.
+//!   (a photograph's key light), added to the fit's chi^2. A swatch of one strand direction
+//!   barely pins the light (its colour changes little over much of the half-space), and there
+//!   the best coarse cost alone often sat at grazing directions (z about 0.3-0.5) that a
+//!   photograph's key light seldom takes; the prior decides among such directions but moves
+//!   the score by less than 5 anywhere on the grid.
 //! * **Spread**: the directions whose posterior score is within [`PLAUSIBLE_DELTA`] of the
-//!   best fit about as well: their melanin widens the std (fit.rs), and their largest angle
-//!   from the chosen direction is reported ([`SearchReport::spread_deg`]).
+//!   best fit about as well: their melanin widens the std ([`Search::widen_std`]), and their
+//!   largest angle from the chosen direction is reported ([`SearchReport::spread_deg`]).
 use crate::least_squares::{levenberg_marquardt_to, MAX_ITERS as LM_ITERS};
 use crate::objective::{Objective, Physical};
 use crate::solver::{ranked_starts, start_bases};
