@@ -7,21 +7,10 @@ use crate::spec::{Exposure, FitSpec, PhotoEncoding, SpecError};
 use crate::surrogate::SurrogateConfig;
 use glam::DVec3;
 
-/// Light directions tried for light "auto": the view axis and rings every 12 degrees from it up
-/// to 72, every 22.5 degrees of azimuth (97 directions, all on the camera's side). The grid is
-/// fine because a swatch's cost changes fast with the light: on a 45-degree grid the directions
-/// near the true light scored worse than wrong ones, and the spread over the "equally good"
-/// candidates missed the truth.
+/// Light directions tried for light "auto" (camera space, see
+/// [`crate::light_search::fine_grid`]).
 pub fn light_candidates() -> Vec<DVec3> {
-    let mut v = vec![DVec3::Z];
-    for ring in 1..=6 {
-        let p = (12.0 * ring as f64).to_radians();
-        for k in 0..16 {
-            let az = (k as f64 * 22.5).to_radians();
-            v.push(DVec3::new(p.sin() * az.cos(), p.sin() * az.sin(), p.cos()));
-        }
-    }
-    v
+    crate::light_search::fine_grid()
 }
 
 /// The photo of a spec, decoded by its `photo_encoding`: with "chart", the stored codes

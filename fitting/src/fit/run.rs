@@ -2,13 +2,13 @@
 //! search,) optimisation, uncertainty (the ambient's profile when it is fitted), warnings and
 //! the fit state.
 use super::ambient::ambient_marginal;
-use super::inputs::{light_candidates, prepare};
+use super::inputs::prepare;
 use super::warnings::quality_warnings;
 use super::{FitError, FitState, ObservationReport, RegionResult, StartEnd};
 use crate::binning::{depth_scales, needed_bins, observations};
 use crate::objective::{knot_ts, ExposureModel, Layout, Objective, Physical, AMBIENT_PRIOR};
 use crate::photo::Photo;
-use crate::solver::{lbfgs, solve, solve_with, FitOptions, MAX_ITERS};
+use crate::solver::{lbfgs, solve_with, FitOptions, MAX_ITERS};
 use crate::spec::{
     region_pixels, Ambient, Depth, Exposure, FitSpec, Light, Specular, DEFAULT_DEPTH,
 };
@@ -160,14 +160,8 @@ pub fn run_fit_with(
                 ..config.coarse()
             };
             let amb_c = build_ambient(physics, coarse);
-            let mut scored = Vec::new();
-            let debug = std::env::var_os("MELANIN_FIT_DEBUG").is_some();
-            for d in light_candidates() {
-                let tc = Instant::now();
+            let search = crate::light_search::search(|d, warm| {
                 let tabs = build_tables_with_ambient(physics, d, &needed, coarse, amb_c.clone());
-                if debug {
-                    eprintln!("light {d:.2?}: tables {:.3} s", tc.elapsed().as_secs_f64());
-                }
                 let obs = observations(&prep.bins, &tabs);
                 let mut obj = Objective::new(
                     obs,
@@ -182,27 +176,15 @@ pub fn run_fit_with(
                 if depth_law {
                     obj.set_depth_scales(depth_scales(&prep.bins, &tabs));
                 }
-                let ts = Instant::now();
-                let sol = solve(&obj, &base_for(&obj), true);
-                if debug {
-                    eprintln!(
-                        "  solve {:.3} s, cost {:.3}, {} iterations",
-                        ts.elapsed().as_secs_f64(),
-                        sol.cost,
-                        sol.iterations
-                    );
-                }
-                let ph = obj.physical(&sol.params);
-                scored.push((sol.cost, d, ph));
-            }
-            scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let best = scored[0].1;
+                crate::light_search::fit_direction(&obj, &base_for(&obj), warm)
+            });
+            let best = search.best().dir;
             stage(
-                "light search (97 directions, coarse tables)",
+                "light search (coarse to fine, coarse tables)",
                 &mut t,
                 &mut times,
             );
-            (best, "fitted", Some(scored))
+            (best, "fitted", Some(search))
         }
     };
 
@@ -314,53 +296,13 @@ pub fn run_fit_with(
             t_max: g.t_max,
         });
     }
-    // Light "auto": the melanin of every candidate light whose coarse cost is within 2 sigma
-    // (delta chi^2 < 4 in units of the noise level) of the best widens the std: the spread of
-    // plausible lights is part of the uncertainty.
-    if let Some(scored) = &search {
-        let s2 = unc.noise * unc.noise;
-        let best_cost = scored[0].0;
-        let plausible: Vec<&(f64, DVec3, Physical)> = scored
-            .iter()
-            .filter(|c| (c.0 - best_cost) / s2 < 4.0)
-            .collect();
-        if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
-            for c in scored.iter() {
-                eprintln!(
-                    "cand {:.2?} cost {:.2} dchi2 {:.2} rho_e {:.3?} rho_p {:.3?}",
-                    c.1,
-                    c.0,
-                    (c.0 - best_cost) / s2,
-                    c.2.rho_e,
-                    c.2.rho_p
-                );
-            }
-            eprintln!("final rho_e {:.3?} noise {}", ph.rho_e, unc.noise);
-        }
-        for (r, reg) in regions.iter_mut().enumerate() {
-            for k in 0..spec.knots {
-                let spread = |f: &dyn Fn(&Physical) -> f64| {
-                    plausible
-                        .iter()
-                        .map(|c| (f(&c.2) - f(&ph)).abs())
-                        .fold(0.0f64, f64::max)
-                        / 2.0
-                };
-                let se = spread(&|p: &Physical| p.rho_e[r][k]);
-                let sp = spread(&|p: &Physical| p.rho_p[r][k]);
-                reg.std_e[k] = reg.std_e[k].hypot(se).min(1.0);
-                reg.std_p[k] = reg.std_p[k].hypot(sp).min(1.0);
-            }
-        }
-        warnings.push(format!(
-            "light fitted (light \"auto\"): direction ({:.2}, {:.2}, {:.2}); {} of {} candidate directions fit about as well, and their spread is included in the std",
-            light_dir.x,
-            light_dir.y,
-            light_dir.z,
-            plausible.len(),
-            scored.len()
-        ));
-    }
+    // Light "auto": the spread of the plausible lights widens the std (light_search.rs).
+    let light_search = search.as_ref().map(|search| {
+        let (report, warning) =
+            search.widen_std(&mut regions, &ph, light_dir, unc.noise * unc.noise);
+        warnings.push(warning);
+        report
+    });
     let exposure_rel_std = layout.exposure.map(|i| unc.std_q[i]).unwrap_or(0.0);
     let ambient_log_std = marginal
         .as_ref()
@@ -441,6 +383,7 @@ pub fn run_fit_with(
         observations: observations_rep,
         light_dir,
         light_source,
+        light_search,
         exposure_source,
         chart,
         decoding: match &photo.transfer {

@@ -71,6 +71,8 @@ pub struct FitState {
     /// The light direction used (camera space) and how it was known.
     pub light_dir: DVec3,
     pub light_source: &'static str,
+    /// Light "auto": the search's spread and counts (None for a given light).
+    pub light_search: Option<crate::light_search::SearchReport>,
     /// "value", "reference", "chart" or "highlights".
     pub exposure_source: &'static str,
     /// What the chart said (exposure "chart"): gains, per-patch residuals.
