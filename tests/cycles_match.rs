@@ -15,66 +15,14 @@
 #[path = "cycles_match/color.rs"]
 mod color;
 
-use glam::DVec3;
-use melanin_render::camera::{Camera, Projection};
-use melanin_render::image_io::{read_linear, Image};
-use melanin_render::integrator::{self, Mode, RenderScene, RenderSettings};
+use melanin_eval::cycles::{compare_crops, render_crop, CASES, HEIGHT, WIDTH};
+use melanin_render::image_io::read_linear;
+use melanin_render::integrator::{Mode, RenderScene};
 use melanin_render::scene::{Overrides, SceneFile};
 use std::path::PathBuf;
 
-/// Pixel pitch of the Cycles camera, mm (ortho_scale 30 mm over 500 rows).
-const PITCH: f64 = 0.06;
-/// The Cycles image size.
-const W: u32 = 400;
-const H: u32 = 500;
-
-/// A hair crop of a case: (case, label, x, y, w, h) in Cycles pixels.
-const CROPS: [(&str, &str, [u32; 4]); 4] = [
-    ("light_blonde", "centre", [110, 222, 48, 48]),
-    ("medium_brown", "centre", [110, 222, 48, 48]),
-    ("ombre", "root", [85, 56, 96, 32]),
-    ("ombre", "tip", [85, 400, 96, 32]),
-];
-
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn cycles_mean(case: &str, r: [u32; 4]) -> [f64; 3] {
-    let img = read_linear(&root().join(format!("data/cycles/renders/{case}.exr")))
-        .unwrap_or_else(|e| panic!("{e}"));
-    img.mean_rect(r[0], r[1], r[0] + r[2], r[1] + r[3])
-}
-
-/// An orthographic camera whose pixels are exactly the Cycles pixels of the rectangle `r`.
-fn crop_camera(r: [u32; 4]) -> Camera {
-    let cx = (r[0] as f64 + r[2] as f64 / 2.0) * PITCH - 12.0;
-    let cy = 15.0 - (r[1] as f64 + r[3] as f64 / 2.0) * PITCH;
-    Camera::look_at(
-        DVec3::new(cx, cy, 100.0),
-        DVec3::new(cx, cy, 0.0),
-        DVec3::Y,
-        Projection::Orthographic {
-            height: r[3] as f64 * PITCH,
-        },
-        r[2],
-        r[3],
-    )
-    .expect("valid crop camera")
-}
-
-fn build(case: &str, mode: Mode, spp: u32) -> (RenderScene, RenderSettings) {
-    let path = root()
-        .join("data/cycles/scenes")
-        .join(format!("{case}.json"));
-    let sf = SceneFile::load(&path).unwrap_or_else(|e| panic!("{e}"));
-    let o = Overrides {
-        mode: Some(mode),
-        spp: Some(spp),
-        ..Overrides::default()
-    };
-    let (scene, settings, _) = sf.build(&o).unwrap_or_else(|e| panic!("{case}: {e}"));
-    (scene, settings)
 }
 
 /// The whole scene as its file gives it (the Cycles camera and image size).
@@ -89,33 +37,20 @@ fn build_full(case: &str) -> (SceneFile, RenderScene) {
     (sf, scene)
 }
 
-fn render_crop(scene: &mut RenderScene, settings: &RenderSettings, r: [u32; 4]) -> [f64; 3] {
-    scene.camera = crop_camera(r);
-    let img: Image = integrator::render(scene, settings, &|_, _| {})
-        .unwrap_or_else(|e| panic!("{e}"))
-        .image;
-    img.mean_rect(0, 0, r[2], r[3])
-}
-
 /// Renders every crop in `mode` and checks ours / Cycles within 1 +- `tol` per channel and the
 /// Delta E00 of the means within `de_max`. Prints the table either way.
 fn check(mode: Mode, spp: u32, tol: f64, de_max: f64) {
     let mut failures = Vec::new();
-    for case in ["light_blonde", "medium_brown", "ombre"] {
-        let (mut scene, settings) = build(case, mode, spp);
-        for (_, label, r) in CROPS.iter().filter(|c| c.0 == case) {
-            let ours = render_crop(&mut scene, &settings, *r);
-            let cyc = cycles_mean(case, *r);
-            let ratio = [0, 1, 2].map(|k| ours[k] / cyc[k]);
-            let de = color::delta_e00_linear(ours, cyc);
-            let line = format!(
-                "{mode:?} {case} {label}: ours {:.5} {:.5} {:.5} Cycles {:.5} {:.5} {:.5} ratio {:.3} {:.3} {:.3} dE00 {de:.2}",
-                ours[0], ours[1], ours[2], cyc[0], cyc[1], cyc[2], ratio[0], ratio[1], ratio[2]
-            );
-            eprintln!("{line}");
-            if ratio.iter().any(|q| (q - 1.0).abs() > tol) || de > de_max {
-                failures.push(line);
-            }
+    for m in compare_crops(&root(), mode, spp, None).unwrap_or_else(|e| panic!("{e}")) {
+        let (ours, cyc, ratio) = (m.ours, m.cycles, m.ratio());
+        let de = color::delta_e00_linear(ours, cyc);
+        let line = format!(
+            "{mode:?} {} {}: ours {:.5} {:.5} {:.5} Cycles {:.5} {:.5} {:.5} ratio {:.3} {:.3} {:.3} dE00 {de:.2}",
+            m.case, m.label, ours[0], ours[1], ours[2], cyc[0], cyc[1], cyc[2], ratio[0], ratio[1], ratio[2]
+        );
+        eprintln!("{line}");
+        if ratio.iter().any(|q| (q - 1.0).abs() > tol) || de > de_max {
+            failures.push(line);
         }
     }
     assert!(
@@ -266,10 +201,10 @@ fn cycles_renders_are_exposed_as_their_scene_says() {
     // The grey cards read albedo (S max(0, n.L)/pi + 0.03) with S = 3 as irradiance: the sun
     // and sky of the scene files are the renders' own.
     let nl = 0.840_799_152_851_104_7;
-    for case in ["light_blonde", "medium_brown", "ombre"] {
+    for case in CASES {
         let img = read_linear(&root().join(format!("data/cycles/renders/{case}.exr")))
             .unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!((img.width, img.height), (W, H));
+        assert_eq!((img.width, img.height), (WIDTH, HEIGHT));
         for (rect, albedo) in [([297, 30, 73, 73], 0.8), ([297, 397, 73, 73], 0.18)] {
             let want = albedo * (3.0 * nl / std::f64::consts::PI + 0.03);
             let m = img.mean_rect(rect[0], rect[1], rect[0] + rect[2], rect[1] + rect[3]);
@@ -302,7 +237,7 @@ fn swatch_white_furnace_is_one_with_chiang_in_path_mode() {
             ..Overrides::default()
         };
         let (mut scene, settings, _) = sf.build(&o).unwrap_or_else(|e| panic!("{e}"));
-        render_crop(&mut scene, &settings, [110, 222, 48, 48])[0]
+        render_crop(&mut scene, &settings, [110, 222, 48, 48]).unwrap_or_else(|e| panic!("{e}"))[0]
     };
     let chiang = furnace(serde_json::json!({"model": "chiang"}));
     let marschner = furnace(
