@@ -12,9 +12,11 @@
 //! Not asserted, because the fit does not meet it: rho_p at the ombre's tip (truth 0.08, fitted
 //! about 0.02, within its std; docs/design.md, "Validation against Blender Cycles").
 //! The table is printed (`--nocapture`).
+#[path = "common/cycles_renders.rs"]
+mod cycles_renders;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -66,38 +68,9 @@ fn fitted(curve: &Value, t: f64) -> (f64, f64) {
 }
 
 fn fit(case: &str, dir: &Path) -> Value {
-    let renders = root().join("data/cycles/renders");
-    let mut spec: Value = serde_json::from_str(
-        &std::fs::read_to_string(renders.join(format!("fit_{case}.json"))).unwrap(),
-    )
-    .unwrap();
-    spec.as_object_mut().unwrap().remove("fiber");
-    spec["photo"] = Value::String(
-        renders
-            .join(format!("{case}.exr"))
-            .to_string_lossy()
-            .into_owned(),
-    );
-    let spec_path = dir.join(format!("fit_{case}.json"));
-    std::fs::write(&spec_path, spec.to_string()).unwrap();
-    let out = dir.join(format!("{case}_fit.json"));
-    let o = Command::new(env!("CARGO_BIN_EXE_melanin"))
-        .args([
-            "fit",
-            spec_path.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
-        .output()
-        .expect("the melanin binary runs");
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{case}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
+    cycles_renders::fit_render(case, dir, |spec| {
+        spec.as_object_mut().unwrap().remove("fiber");
+    })
 }
 
 #[test]

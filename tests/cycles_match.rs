@@ -15,7 +15,8 @@
 #[path = "cycles_match/color.rs"]
 mod color;
 
-use melanin_eval::cycles::{compare_crops, render_crop, CASES, HEIGHT, WIDTH};
+use glam::DVec3;
+use melanin_eval::cycles::{compare_crops, render_crop, CASES, HEIGHT, PITCH, WIDTH};
 use melanin_render::image_io::read_linear;
 use melanin_render::integrator::{Mode, RenderScene};
 use melanin_render::scene::{Overrides, SceneFile};
@@ -142,7 +143,7 @@ fn scene_files_reproduce_the_cycles_cases() {
             "{case}: radius 0.04 mm, 49 points"
         );
         // Camera: Cycles' u = (x + 12)/0.06, v = (15 - y)/0.06 at 400 x 500.
-        assert_eq!((scene.camera.width, scene.camera.height), (W, H));
+        assert_eq!((scene.camera.width, scene.camera.height), (WIDTH, HEIGHT));
         for (x, y) in [(-10.0, 13.0), (2.0, -13.0), (0.0, 0.0)] {
             let (u, v) = scene.camera.project(DVec3::new(x, y, -0.6)).unwrap();
             assert!(

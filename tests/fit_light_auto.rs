@@ -3,51 +3,20 @@
 //! `light` block must say where it looked and how far the directions that fit about as well
 //! reach: the true light lies within that spread of the chosen direction (plus half the
 //! candidate grid's 12-degree step).
-use serde_json::Value;
-use std::path::PathBuf;
-use std::process::Command;
+#[path = "common/cycles_renders.rs"]
+mod cycles_renders;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use serde_json::Value;
 
 /// Fits `case` with its bundled spec, the light replaced by "auto"; returns the result file
 /// and the light the spec gave.
 fn fit_auto(case: &str, dir: &std::path::Path) -> (Value, [f64; 3]) {
-    let renders = root().join("data/cycles/renders");
-    let mut spec: Value = serde_json::from_str(
-        &std::fs::read_to_string(renders.join(format!("fit_{case}.json"))).unwrap(),
-    )
-    .unwrap();
-    let d = &spec["light"]["direction"];
-    let truth = [0, 1, 2].map(|i| d[i].as_f64().unwrap());
-    spec["light"] = Value::from("auto");
-    spec["photo"] = Value::String(
-        renders
-            .join(format!("{case}.exr"))
-            .to_string_lossy()
-            .into_owned(),
-    );
-    let spec_path = dir.join(format!("fit_{case}.json"));
-    std::fs::write(&spec_path, spec.to_string()).unwrap();
-    let out = dir.join(format!("{case}_fit.json"));
-    let o = Command::new(env!("CARGO_BIN_EXE_melanin"))
-        .args([
-            "fit",
-            spec_path.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
-        .output()
-        .expect("the melanin binary runs");
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{case}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let v = serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap();
+    let mut truth = [0.0; 3];
+    let v = cycles_renders::fit_render(case, dir, |spec| {
+        let d = &spec["light"]["direction"];
+        truth = [0, 1, 2].map(|i| d[i].as_f64().unwrap());
+        spec["light"] = Value::from("auto");
+    });
     (v, truth)
 }
 
