@@ -11,6 +11,6 @@ pub const DENSITY_FORWARD: f64 = 0.7;
 /// a one-dimensional two-stream reflectance; in a volume of fibres the wide TT and residual
 /// lobes spread the forward light sideways and more of it comes back. With 0.7 dual scattering
 /// renders light blonde 30 % darker than path tracing (and Cycles); 1.5 brings it within a few
-/// per cent, while dark hair, where A_b is negligible, hardly changes (docs/design.md, "Dual
+/// per cent, while dark hair, where A_b is negligible, hardly changes (docs/reference.md, "Dual
 /// against path").
 pub const DENSITY_BACK: f64 = 1.5;
