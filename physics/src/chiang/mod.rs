@@ -41,9 +41,10 @@
 //!   a unit density in theta_i, so the furnace is exactly 1 for every view.
 //! * `Light` (Blender Cycles 3.x): M_p(theta_i + tilt_k, theta_r). In the normal plane the
 //!   furnace is 1; away from it, it departs oddly in theta_r (within 3.5 % for |theta_r| <= 45
-//!   deg at alpha = 2 deg) and toward grazing views far from 1. In a swatch's long multiple-scattering paths the difference adds up: rendered in `path`
-//!   mode, light blonde reads 3-4 % darker with `View` than with `Light`, which is what Cycles
-//!   renders (docs/reference.md, "Validation against Blender Cycles").
+//!   deg at alpha = 2 deg) and toward grazing views far from 1. In a swatch's long
+//!   multiple-scattering paths the difference adds up: rendered in `path` mode, light blonde
+//!   reads 3-4 % darker with `View` than with `Light`, which is what Cycles renders
+//!   (docs/reference.md, "Validation against Blender Cycles").
 //!
 //! A, Phi and the 1/cos(theta_i) use the untilted angles in both. Sign: with the tangent
 //! root -> tip, alpha > 0 puts the R highlight toward the ROOT: M_R peaks at theta_i + theta_r
