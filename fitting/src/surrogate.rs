@@ -15,7 +15,8 @@
 //! * the out-of-plane tilt tau of the strand: a Gauss-Hermite quadrature over a normal
 //!   distribution of stated spread (spec `model.tilt_spread_deg`);
 //! * the depth of the hair volume: a visible fibre point lies behind n other fibres toward the
-//!   light, n = 0, 1, 2, ... with a geometric distribution of mean D (the first layer is lit
+//!   light, n = 0, 1, 2, ... with mean D, distributed as counted on swatches ([`depth_weights`]:
+//!   a share lit directly, the rest geometric beyond one fibre; the first layer is lit
 //!   directly, deeper ones through the volume), each n evaluated by dual scattering with
 //!   `n_fibres = n`. Tables are kept per n so that D can be fitted;
 //! * an ambient term: a uniform environment of radiance W over the camera's half-space
@@ -60,8 +61,16 @@ pub trait PixelPhysics: Sync {
 /// in blue. Beyond it the body colour is absorbed to below 1e-30 and the response is constant.
 pub const SIGMA_MAX: f64 = 80.0;
 
-/// A uniform grid in x = ln(1 + sigma_a) on [0, ln(1 + SIGMA_MAX)]: the response changes
-/// fastest at small sigma_a (blonde) and slowly for dark hair, and the log grid follows that.
+/// The scale s0 of the table grid's coordinate x = ln(1 + sigma_a / s0), per unit radius: the
+/// grid is uniform in sigma_a well below s0 and logarithmic above. At s0 = 1 the nodes near
+/// sigma_a = 0 are 0.1 apart, and light hair's response, which falls steeply there (its long
+/// multiple-scattering paths: a factor 2.4 between sigma_a 0 and 0.1 for a blonde swatch),
+/// is interpolated with errors up to 15 % at sigma_a 0.05 and 4 % at 0.15 (docs/reference.md,
+/// "Known limits"); a smaller s0 follows it (0.05: within 1e-3).
+pub const SIGMA_SCALE: f64 = 1.0;
+
+/// A uniform grid in x = ln(1 + sigma_a / [`SIGMA_SCALE`]) on [0, x(SIGMA_MAX)]: the response
+/// changes fastest at small sigma_a (blonde) and slowly for dark hair, and the grid follows that.
 #[derive(Clone, Debug)]
 pub struct SigmaGrid {
     pub n: usize,
@@ -73,17 +82,29 @@ impl SigmaGrid {
         assert!(n >= 4, "SigmaGrid needs at least 4 nodes");
         SigmaGrid {
             n,
-            h: SIGMA_MAX.ln_1p() / (n - 1) as f64,
+            h: grid_x(SIGMA_MAX) / (n - 1) as f64,
         }
     }
     /// sigma_a of node i.
     pub fn sigma(&self, i: usize) -> f64 {
-        (i as f64 * self.h).exp_m1()
+        grid_sigma(i as f64 * self.h)
     }
 }
 
+/// The grid coordinate x = ln(1 + sigma_a / SIGMA_SCALE) of sigma_a >= 0.
+#[inline]
+pub fn grid_x(sigma_a: f64) -> f64 {
+    (sigma_a / SIGMA_SCALE).ln_1p()
+}
+
+/// sigma_a at grid coordinate x (the inverse of [`grid_x`]).
+#[inline]
+pub fn grid_sigma(x: f64) -> f64 {
+    SIGMA_SCALE * x.exp_m1()
+}
+
 /// A 1-D function of sigma_a tabulated on a [`SigmaGrid`], evaluated by Catmull-Rom cubic
-/// interpolation in ln(1 + sigma_a) (C1, so finite-difference gradients of the objective are
+/// interpolation in the grid coordinate [`grid_x`] (C1, so finite-difference gradients of the objective are
 /// smooth), constant beyond SIGMA_MAX.
 #[derive(Clone, Debug)]
 pub struct Table1D {
@@ -115,7 +136,7 @@ impl Table1D {
     #[inline]
     pub fn eval(&self, sigma_a: f64) -> f64 {
         let n = self.values.len();
-        let x = sigma_a.max(0.0).ln_1p() / self.h;
+        let x = grid_x(sigma_a.max(0.0)) / self.h;
         if x.is_nan() || x >= (n - 1) as f64 {
             return self.values[n - 1];
         }
@@ -220,11 +241,41 @@ pub fn tilt_quadrature(nodes: usize, spread: f64) -> Vec<(f64, f64)> {
     base.into_iter().map(|(x, w)| (x * s2, w / sp)).collect()
 }
 
-/// Weights of the depth layers n = 0 .. layers-1 for mean depth `d` (fibres to the light):
-/// geometric, P(n) proportional to (d / (1 + d))^n, truncated and renormalised.
+/// Mean number of fibres crossed by a path that crosses at least one, as the mean count d
+/// falls to 0: a shadowed point of a swatch lies behind 1.55 fibres on average however little
+/// of the hair is shadowed (measured by fitting/examples/depth_calibration.rs on
+/// data/swatch.json: P(n) = 0.78, 0.146, 0.045, 0.018, mean 0.342; and on the Cycles dev set's
+/// swatch: 0.757, 0.158, 0.053, 0.020, mean 0.382). See [`depth_weights`].
+pub const OCCLUDED_DEPTH_MIN: f64 = 0.45;
+
+/// Weights of the depth layers n = 0 .. layers-1 for mean depth `d` (fibres to the light), a
+/// geometric distribution with its own weight at 0: given n >= 1 the count is 1 + a geometric
+/// number of mean m1 - 1, where m1 = 1 + sqrt(d^2 + OCCLUDED_DEPTH_MIN^2), and P(0) = 1 - d / m1
+/// so that the mean is d. For large d this is the plain geometric distribution of mean d
+/// (m1 -> 1 + d); for small d the lit share stays higher than the geometric 1 / (1 + d), as
+/// counted on swatches: P(0) 0.76 measured against 0.72 geometric at d = 0.38, and at the
+/// occlusion example's directions 0.57 / 0.45 / 0.27 for 0.58 / 0.46 / 0.30 measured (0.55 /
+/// 0.43 / 0.26 geometric) at means 0.83 / 1.34 / 2.80. The direct single scattering, which
+/// only the lit share gets, is the largest term of dark hair. Truncated at `layers` and
+/// renormalised.
 pub fn depth_weights(d: f64, layers: usize) -> Vec<f64> {
-    let q = if d > 0.0 { d / (1.0 + d) } else { 0.0 };
-    let mut w: Vec<f64> = (0..layers).map(|n| q.powi(n as i32)).collect();
+    if d.is_nan() || d <= 0.0 {
+        let mut w = vec![0.0; layers];
+        w[0] = 1.0;
+        return w;
+    }
+    let m1 = 1.0 + (d * d + OCCLUDED_DEPTH_MIN * OCCLUDED_DEPTH_MIN).sqrt();
+    let p0 = 1.0 - d / m1;
+    let q = 1.0 - 1.0 / m1;
+    let mut w: Vec<f64> = (0..layers)
+        .map(|n| {
+            if n == 0 {
+                p0
+            } else {
+                (1.0 - p0) * (1.0 - q) * q.powi(n as i32 - 1)
+            }
+        })
+        .collect();
     let s: f64 = w.iter().sum();
     for v in &mut w {
         *v /= s;
@@ -349,6 +400,22 @@ pub fn behind_depth(d: DVec3, alpha: f64, straight: f64) -> f64 {
     straight * (across * across + z * z).sqrt() / z
 }
 
+/// Nodes and weights over the fibre count of a path behind the hair of mean `n`: the counts
+/// spread about their mean (quartiles 10 / 12 / 15 straight back on the calibration swatch),
+/// and the light they let through, about a_f^n, is convex in n, so the mean count alone
+/// underestimates it (by a quarter for a blonde's a_f = 0.85 at n = 12.4). Three nodes
+/// n -+ sqrt(3 n) with weights 1/6, 2/3, 1/6 match the mean and variance of a Poisson count of
+/// mean n (the renderer's model of the counts toward the environment); the lower node is kept
+/// at 0 or above.
+fn count_spread(n: f64) -> [(f64, f64); 3] {
+    let d = (3.0 * n.max(0.0)).sqrt();
+    [
+        ((n - d).max(0.0), 1.0 / 6.0),
+        (n, 2.0 / 3.0),
+        (n + d, 1.0 / 6.0),
+    ]
+}
+
 /// The direction [`crate::spec::DEFAULT_DEPTH`] was measured at, in the strand's axes (along,
 /// across, toward the camera): the light of the calibration swatch data/swatch.json
 /// ((0.3, 0.5, 1.0) in camera space, strands vertical), 31.4 deg off the view.
@@ -421,10 +488,12 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Amb
             let mut acc = vec![0.0; grid.n];
             if j == usize::MAX {
                 let n = behind_depth(w_dir, 0.0, config.behind_fibres);
-                for &(tau, tw) in &tilts {
-                    let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), n);
-                    for (a, v) in acc.iter_mut().zip(c) {
-                        *a += dw * tw * sanitize(v);
+                for (nk, nw) in count_spread(n) {
+                    for &(tau, tw) in &tilts {
+                        let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), nk);
+                        for (a, v) in acc.iter_mut().zip(c) {
+                            *a += nw * dw * tw * sanitize(v);
+                        }
                     }
                 }
                 return (acc, 0.0, 0.0);

@@ -995,3 +995,63 @@ fn light_tilt_sampling_is_unbiased() {
         );
     }
 }
+
+/// The far field over the visible offsets (`Chiang::with_visible_offsets`) is the average of
+/// the per-offset lobes over h with the density (1 - a h^2) / (1 - a / 3): checked against a
+/// brute-force average of `eval_at` over 4000 offsets, for R and TT (TRT's slot also holds the
+/// residual lobe, which keeps the uniform average), at several views and absorptions; a = 0
+/// gives the model itself.
+#[test]
+fn visible_offset_far_field_is_the_weighted_offset_average() {
+    use melanin_physics::chiang::{Chiang, ChiangParams};
+    use melanin_physics::fiber_model::{FiberModel, ScatterPoint};
+    let base = Chiang::new(ChiangParams::default());
+    let a = 0.2;
+    let weighted = base.with_visible_offsets(a);
+    let same = base.with_visible_offsets(0.0);
+    let u = glam::DVec3::new(0.0, -1.0, 0.0);
+    let wo = glam::DVec3::new(0.1, 0.05, 1.0).normalize();
+    for wi in [
+        glam::DVec3::new(-0.3, 0.45, 0.84),
+        glam::DVec3::new(0.6, -0.2, 0.5),
+        glam::DVec3::new(0.2, 0.3, -0.9),
+    ] {
+        let wi = wi.normalize();
+        for sigma in [0.0, 0.3, 2.0] {
+            let sig = [sigma; 3];
+            for lobes in [[true, false, false], [false, true, false]] {
+                let n = 4000;
+                let mut brute = 0.0;
+                for k in 0..n {
+                    let h = -1.0 + 2.0 * (k as f64 + 0.5) / n as f64;
+                    let p = ScatterPoint {
+                        tangent: u,
+                        wo,
+                        h: Some(h),
+                        sigma_a: sig,
+                        weight: [1.0; 3],
+                    };
+                    let v = (1.0 - a * h * h) / (1.0 - a / 3.0);
+                    brute += v * base.eval_at_masked(wi, &p, lobes)[0] / n as f64;
+                }
+                let far = |m: &Chiang| {
+                    let p = ScatterPoint {
+                        tangent: u,
+                        wo,
+                        h: None,
+                        sigma_a: sig,
+                        weight: [1.0; 3],
+                    };
+                    m.eval_at_masked(wi, &p, lobes)[0]
+                };
+                let got = far(&weighted);
+                assert!(
+                    (got - brute).abs() <= 1e-3 * brute + 1e-4,
+                    "wi {wi:?} sigma {sigma} lobes {lobes:?}: table {got}, brute force {brute}"
+                );
+                assert_eq!(far(&same), far(&base), "falloff 0 is the model itself");
+                assert!(got.is_finite() && got >= 0.0);
+            }
+        }
+    }
+}

@@ -298,6 +298,12 @@ impl CellRule {
         self.n
     }
 
+    /// The offset h = sin(gamma) of node j, in [0, 1] (the rule covers one half of the fibre;
+    /// the integrands it is used for are even in h).
+    pub fn offset(&self, j: usize) -> f64 {
+        self.gamma[j].sin()
+    }
+
     /// The h-measure of each node (trapezoid weights, summing to 1): 1/2 int f(h) dh over
     /// [-1, 1] of an even f is sum_j tau_j f(h_j).
     pub fn measure(&self) -> &[f64] {

@@ -60,6 +60,8 @@ pub struct FarFieldTable {
     x_w: f64,
     eta: f64,
     residual: ResidualTable,
+    /// The arguments it was built with: rows, columns and cells, and the offset falloff.
+    built: (usize, usize, usize, f64),
 }
 
 /// Grid sizes of a table for the logistic scale `s`: (theta rows, phi columns, cells of the
@@ -84,15 +86,15 @@ pub fn cells_for(s: f64) -> usize {
     ((2.3 / s).ceil() as usize).clamp(64, super::azimuthal::MAX_CELLS)
 }
 
-/// The tables built so far, by (eta, s, rows, cols, cells) (a few models share them: the table
-/// does not depend on beta_m or alpha). Most recently used first, at most CACHE_SIZE.
+/// The tables built so far, by (eta, s, rows, cols, cells, falloff) (a few models share them:
+/// the table does not depend on beta_m or alpha). Most recently used first, at most CACHE_SIZE.
 static CACHE: std::sync::Mutex<Vec<(Key, std::sync::Arc<FarFieldTable>)>> =
     std::sync::Mutex::new(Vec::new());
 const CACHE_SIZE: usize = 8;
-type Key = (u64, u64, usize, usize, usize);
+type Key = (u64, u64, usize, usize, usize, u64);
 
-/// The table of [`FarFieldTable::new`], from the cache when one with the same arguments was
-/// built before.
+/// The table of [`FarFieldTable::new`] (offset falloff 0: every offset h equally weighted, the
+/// far field proper), from the cache when one with the same arguments was built before.
 pub fn cached(
     eta: f64,
     tl: &TrimmedLogistic,
@@ -100,7 +102,26 @@ pub fn cached(
     cols: usize,
     cells: usize,
 ) -> std::sync::Arc<FarFieldTable> {
-    let key = (eta.to_bits(), tl.scale().to_bits(), rows, cols, cells);
+    cached_weighted(eta, tl, rows, cols, cells, 0.0)
+}
+
+/// [`cached`] for the table of [`FarFieldTable::new_weighted`] with offset falloff `falloff`.
+pub fn cached_weighted(
+    eta: f64,
+    tl: &TrimmedLogistic,
+    rows: usize,
+    cols: usize,
+    cells: usize,
+    falloff: f64,
+) -> std::sync::Arc<FarFieldTable> {
+    let key = (
+        eta.to_bits(),
+        tl.scale().to_bits(),
+        rows,
+        cols,
+        cells,
+        falloff.to_bits(),
+    );
     // A poisoned lock only means another thread panicked while holding it; the list is still
     // a valid cache.
     let lookup = |c: &mut Vec<(Key, std::sync::Arc<FarFieldTable>)>| {
@@ -112,7 +133,9 @@ pub fn cached(
     if let Some(t) = lookup(&mut CACHE.lock().unwrap_or_else(|e| e.into_inner())) {
         return t;
     }
-    let table = std::sync::Arc::new(FarFieldTable::new(eta, tl, rows, cols, cells));
+    let table = std::sync::Arc::new(FarFieldTable::new_weighted(
+        eta, tl, rows, cols, cells, falloff,
+    ));
     let mut c = CACHE.lock().unwrap_or_else(|e| e.into_inner());
     if lookup(&mut c).is_none() {
         c.insert(0, (key, table.clone()));
@@ -130,6 +153,24 @@ impl FarFieldTable {
         rows: usize,
         cols: usize,
         cells: usize,
+    ) -> FarFieldTable {
+        FarFieldTable::new_weighted(eta, tl, rows, cols, cells, 0.0)
+    }
+
+    /// [`FarFieldTable::new`] for the R, TT and TRT lobes averaged over the offset h with the
+    /// density v(h) = (1 - falloff h^2) / (1 - falloff / 3) instead of uniformly (v integrates
+    /// to 1 over [-1, 1] / 2, so the white furnace of these lobes stays 1 for falloff in
+    /// [0, 1]). The fibres a camera sees in dense hair are partly covered by the fibres in
+    /// front, which hide their edges more often than their middles: the visible offsets
+    /// follow such a density, not the uniform one (`melanin_fitting::physics`). The residual
+    /// lobe p >= 3 keeps the uniform average. `falloff` 0 is [`FarFieldTable::new`] bit for bit.
+    pub fn new_weighted(
+        eta: f64,
+        tl: &TrimmedLogistic,
+        rows: usize,
+        cols: usize,
+        cells: usize,
+        falloff: f64,
     ) -> FarFieldTable {
         let (n_t, n_p) = (rows.max(4), cols.max(4));
         let dt = FRAC_PI_2 / n_t as f64;
@@ -157,14 +198,22 @@ impl FarFieldTable {
                 // large cubic correction; their moments are stored divided by cos^2(theta),
                 // which leaves a function linear there.
                 let inv_c2 = 1.0 / (c * c);
-                let a1: Vec<f64> = (0..n).map(|j| (1.0 - rule.f[j]).powi(2) * inv_c2).collect();
+                // The density of the visible offsets relative to the uniform one (1 for
+                // falloff 0, exactly).
+                let vis: Vec<f64> = (0..n)
+                    .map(|j| (1.0 - falloff * rule.offset(j).powi(2)) / (1.0 - falloff / 3.0))
+                    .collect();
+                let a1: Vec<f64> = (0..n)
+                    .map(|j| vis[j] * (1.0 - rule.f[j]).powi(2) * inv_c2)
+                    .collect();
                 let a2: Vec<f64> = (0..n).map(|j| a1[j] * rule.f[j]).collect();
+                let r0: Vec<f64> = (0..n).map(|j| vis[j] * rule.f[j]).collect();
                 let mut row = vec![[0.0; VALUES]; w];
                 for k in 0..=n_p {
                     let wt = rule.weights(tl, k as f64 * dp, [true; 3]);
                     let e = &mut row[k + 1];
                     for j in 0..n {
-                        e[0] += wt[0][j] * rule.f[j];
+                        e[0] += wt[0][j] * r0[j];
                         let (mut p1, mut p2) = (wt[1][j] * a1[j], wt[2][j] * a2[j]);
                         for m in 0..4 {
                             e[1 + m] += p1;
@@ -210,7 +259,14 @@ impl FarFieldTable {
             x_w,
             eta,
             residual: ResidualTable::new(eta, cells.min(256)),
+            built: (rows, cols, cells, falloff),
         }
+    }
+
+    /// The rows, columns and cells the table was built with, and its offset falloff
+    /// ([`FarFieldTable::new_weighted`]).
+    pub fn built_with(&self) -> (usize, usize, usize, f64) {
+        self.built
     }
 
     /// Nbar_k (R, TT, TRT, residual) per channel at the view angle `theta` with sine `sr`,

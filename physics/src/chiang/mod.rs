@@ -278,6 +278,26 @@ impl Chiang {
         &self.params
     }
 
+    /// The same model with its far field (R, TT, TRT) averaged over the offsets h with the
+    /// density (1 - falloff h^2) / (1 - falloff / 3) in place of the uniform one
+    /// ([`far_field::FarFieldTable::new_weighted`]): what a camera sees of fibres whose edges
+    /// are partly covered by others. Per-offset evaluation (`eval_at` with h) is unchanged.
+    /// `falloff` in [0, 1]; 0 gives the model itself.
+    pub fn with_visible_offsets(&self, falloff: f64) -> Chiang {
+        let (rows, cols, cells, _) = self.table.built_with();
+        Chiang {
+            table: far_field::cached_weighted(
+                self.params.eta,
+                &self.tl,
+                rows,
+                cols,
+                cells,
+                falloff.clamp(0.0, 1.0),
+            ),
+            ..self.clone()
+        }
+    }
+
     /// The variance of M of lobe k (R, TT, TRT, residual), rad^2 in theta_i.
     pub fn variance(&self, k: usize) -> f64 {
         self.v[k.min(LOBES - 1)]
