@@ -10,7 +10,7 @@
 //! * the fit's fibre is the default model's, with its default parameters (Cycles' own).
 //!
 //! Not asserted, because the fit does not meet it: rho_p at the ombre's tip (truth 0.08, fitted
-//! about 0.02, within its std; docs/reference.md, "Validation against Blender Cycles").
+//! 0.00, within its std; docs/reference.md, "Validation against Blender Cycles").
 //! The table is printed (`--nocapture`).
 #[path = "common/cycles_renders.rs"]
 mod cycles_renders;
