@@ -5,9 +5,12 @@
 //!
 //! With Chiang's energy-conserving fibre it holds up to the tables' interpolation (a rise of at
 //! most a few 1e-4 of the near-white radiance). With Marschner's fibre it does not: at grazing
-//! views near-white hair brightens by up to about a quarter as rho_e rises, because Zinke's
-//! averages divide by a fibre albedo that Marschner's per-event energy loss keeps below 1; the
-//! test bounds that known limit so that it cannot grow unnoticed.
+//! views near-white hair brightens by up to 7 % as rho_e rises. The local backscatter does it:
+//! its energy A_b falls with absorption, but the spread of its longitudinal Gaussian grows,
+//! and at a grazing view, far in that Gaussian's tail, the widening raises f_back faster than
+//! A_b lowers it (at the worst direction found, rho_e 0 -> 0.03: A_b 0.43 -> 0.30, the
+//! backscatter term 0.078 -> 0.092). The test bounds that known limit so that it cannot grow
+//! unnoticed.
 use glam::DVec3;
 use melanin_physics::absorption::sigma_a_rho;
 use melanin_physics::chiang::{Chiang, ChiangParams};
@@ -80,6 +83,6 @@ fn chiang_dual_radiance_is_non_increasing_in_melanin() {
 fn marschner_dual_radiance_rise_with_melanin_stays_within_its_known_limit() {
     let dual = DualScattering::new(Marschner::new(FiberParams::default()));
     let (rise, at) = worst_rise(&dual);
-    // Measured 0.226 (the grazing-view defect described above).
-    assert!(rise < 0.3, "radiance rose by {rise:.3e} relative at {at}");
+    // Measured 0.068 (the grazing-view defect described above).
+    assert!(rise < 0.1, "radiance rose by {rise:.3e} relative at {at}");
 }
