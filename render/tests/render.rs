@@ -367,3 +367,38 @@ fn dual_agrees_with_path_on_a_small_swatch_converged() {
         );
     }
 }
+
+/// The swatch under a uniform environment of radiance 1 alone (no light), background
+/// `background`: the crop mean in `mode`.
+fn environment_only(rho_e: f64, rho_p: f64, background: f64, mode: &str, spp: u32) -> [f64; 3] {
+    let mut v = swatch_scene(rho_e, rho_p, 32, spp, mode);
+    v["lights"] = json!([]);
+    v["ambient"] = json!([1.0, 1.0, 1.0]);
+    v["background"] = json!([background, background, background]);
+    crop_mean(&render_value(&v).image)
+}
+
+/// Dual scattering's environment term against the path tracer. Hair of no absorption in a
+/// white furnace (environment and background alike) must keep about the environment's
+/// radiance: Zinke's series is not energy-conserving, and this swatch gives 0.81 (the path
+/// tracer: exactly 1; 1.45 when an environment's local backscatter took the light's full d_b).
+/// Light blonde under the environment alone, where the local backscatter is half the light:
+/// 1.11 / 1.07 / 1.01 of the path tracer on this thin swatch (on the thick 2000-strand swatch
+/// of the regression suite 1.02 / 0.99 / 0.98).
+#[test]
+fn dual_environment_term_agrees_with_path_on_light_hair() {
+    let white = environment_only(0.0, 0.0, 1.0, "dual", 4);
+    println!("white furnace: dual {white:.4?}");
+    for c in white {
+        assert!((0.7..=1.1).contains(&c), "white furnace: dual {white:?}");
+    }
+    let d = environment_only(0.07, 0.06, 0.0, "dual", 4);
+    let p = environment_only(0.07, 0.06, 0.0, "path", 32);
+    println!("blonde under the environment: dual {d:.4?} path {p:.4?}");
+    for c in 0..3 {
+        assert!(
+            (d[c] / p[c] - 1.0).abs() < 0.15,
+            "channel {c}: dual {d:?} against path {p:?}"
+        );
+    }
+}

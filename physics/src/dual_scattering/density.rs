@@ -14,3 +14,18 @@ pub const DENSITY_FORWARD: f64 = 0.7;
 /// per cent, while dark hair, where A_b is negligible, hardly changes (docs/reference.md, "Dual
 /// against path").
 pub const DENSITY_BACK: f64 = 1.5;
+
+/// The share of d_b that weighs the local backscatter of environment light: the local
+/// backscatter of a light is d_b f_back for each direction, and an environment is a light from
+/// every direction at once.
+///
+/// A layer of hair returns light in proportion to the flux that crosses its surface, which
+/// falls as the cosine between the light and the layer's normal; [`DENSITY_BACK`] was
+/// calibrated under key lights 30-35 deg off the normal (cosine 0.81-0.86), and over a
+/// hemisphere of environment the mean cosine is 1/2, so the environment's share is about
+/// 0.5 / 0.84 = 0.6 of d_b. Zinke's f_back does not depend on the azimuth, so without it an
+/// environment's grazing directions return as much as its frontal ones: hair of no absorption
+/// under a uniform environment rendered 1.45 times the environment's radiance. With it, 0.86,
+/// and light blonde under an environment alone is within 3 % of the path tracer in every
+/// channel (docs/reference.md, "Dual against path").
+pub const ENVIRONMENT_BACK_SHARE: f64 = 0.6;

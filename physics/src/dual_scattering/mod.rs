@@ -142,7 +142,7 @@ mod shading;
 mod table;
 
 pub use averages::{f_back, forward, longitudinal_density, Averages, Backscatter, Forward};
-pub use density::{DENSITY_BACK, DENSITY_FORWARD};
+pub use density::{DENSITY_BACK, DENSITY_FORWARD, ENVIRONMENT_BACK_SHARE};
 pub use quadrature::{averages_by_quadrature, Quadrature, TableResolution};
 pub use shading::{DualScattering, ShadingTerms};
 pub use table::DualScatteringTable;

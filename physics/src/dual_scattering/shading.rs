@@ -35,6 +35,15 @@ impl ShadingTerms {
     pub fn total(&self) -> f64 {
         self.direct_single + self.direct_back + self.scattered_forward + self.scattered_back
     }
+
+    /// [`ShadingTerms::total`] with the two local-backscatter parts scaled by `back_share`:
+    /// one direction of an environment, whose backscatter is weighed by
+    /// [`super::ENVIRONMENT_BACK_SHARE`] (times the probability of hair beyond the point).
+    pub fn total_with_back_share(&self, back_share: f64) -> f64 {
+        self.direct_single
+            + self.scattered_forward
+            + back_share * (self.direct_back + self.scattered_back)
+    }
 }
 
 /// Marschner single scattering plus Zinke's dual-scattering multiple scattering for one fibre
@@ -132,6 +141,33 @@ impl DualScattering {
         [0, 1, 2].map(|c| {
             self.terms_with(&a, sigma_a[c], n_fibres, Some(single[c]), false)
                 .total()
+        })
+    }
+
+    /// [`DualScattering::shade_rgb_with_single`] (or [`DualScattering::shade_rgb`] where
+    /// `single` is None) for one direction of an environment: the local backscatter scaled by
+    /// `back_share` ([`ShadingTerms::total_with_back_share`]); at 1 the value is the light's.
+    #[allow(clippy::too_many_arguments)]
+    pub fn shade_rgb_environment(
+        &self,
+        wi: DVec3,
+        wo: DVec3,
+        tangent: DVec3,
+        sigma_a: [f64; 3],
+        n_fibres: f64,
+        single: Option<[f64; 3]>,
+        back_share: f64,
+    ) -> [f64; 3] {
+        let a = FiberAngles::from_directions(wi, wo, tangent);
+        let single = single.or_else(|| {
+            (n_fibres.is_nan() || n_fibres < 1.0).then(|| {
+                let d = self.model.lobes_rgb_masked(&a, sigma_a, self.direct_lobes);
+                [0, 1, 2].map(|c| d[0][c] + d[1][c] + d[2][c])
+            })
+        });
+        [0, 1, 2].map(|c| {
+            self.terms_with(&a, sigma_a[c], n_fibres, single.map(|s| s[c]), false)
+                .total_with_back_share(back_share)
         })
     }
 

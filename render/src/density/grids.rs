@@ -17,6 +17,8 @@ pub struct DensityGrids {
     n: Vec<f32>,
     /// Per direction, the visibility calibration of [`DensityGrids::calibrate_visibility`].
     kappa: Vec<f64>,
+    /// Per direction, the index of the direction of the set nearest its opposite.
+    opposite: Vec<usize>,
 }
 
 impl DensityGrids {
@@ -67,11 +69,13 @@ impl DensityGrids {
                 }
             }
         }
+        let opposite = nearest_opposites(&dirs);
         DensityGrids {
             layout,
             directions: dirs,
             n,
             kappa: vec![1.0; k],
+            opposite,
         }
     }
 
@@ -156,6 +160,12 @@ impl DensityGrids {
         &self.kappa
     }
 
+    /// Per direction j, the index of the direction of the set nearest -directions[j] (the
+    /// largest -d_i . d_j; the lowest index on ties).
+    pub fn opposite(&self) -> &[usize] {
+        &self.opposite
+    }
+
     pub fn len(&self) -> usize {
         self.directions.len()
     }
@@ -220,4 +230,21 @@ impl DensityGrids {
             tmp[j]
         }
     }
+}
+
+/// Per direction, the index of the direction nearest its opposite (see
+/// [`DensityGrids::opposite`]).
+fn nearest_opposites(dirs: &[DVec3]) -> Vec<usize> {
+    dirs.iter()
+        .map(|&d| {
+            let mut best = (0, f64::NEG_INFINITY);
+            for (i, &e) in dirs.iter().enumerate() {
+                let c = -d.dot(e);
+                if c > best.1 {
+                    best = (i, c);
+                }
+            }
+            best.0
+        })
+        .collect()
 }

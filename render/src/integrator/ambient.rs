@@ -2,6 +2,7 @@
 //! fixed direction set, its visibility from the density grids, and the single, forward and
 //! backscattered light it brings, with the AVX2 build of the same arithmetic.
 use super::*;
+use crate::dual_scattering::ENVIRONMENT_BACK_SHARE;
 
 /// The ambient multiplier (radiance toward wo per unit environment radiance), see the module
 /// documentation.
@@ -195,6 +196,9 @@ pub(super) fn ambient_n<const N: usize>(
             w_b[j] = geo[j] * e_wb[j];
         }
     }
+    // With the grid also 1 / (1 - e^{-m}), the inverted Poisson probability of at least one
+    // fibre (0 where m <= 1e-9), for the fibres beyond x of the local backscatter.
+    let mut inv_cross = [0.0f64; N];
     if exact {
         for j in 0..k {
             let p0 = (ms[j] == 0.0) as u8 as f64;
@@ -206,25 +210,26 @@ pub(super) fn ambient_n<const N: usize>(
             let (m, p0) = (ms[j], e_p0[j]);
             let g = (1.0 - p0) * ds.d_f;
             // (Where m <= 1e-9 the quotient, possibly infinite, is not kept.)
-            let r = g / one_minus_exp_neg(m, e_m[j]);
-            (p0s[j], gs[j], hs[j]) = (p0, g, if m > 1e-9 { r } else { 0.0 });
+            let q = one_minus_exp_neg(m, e_m[j]);
+            let kept = m > 1e-9;
+            (p0s[j], gs[j], hs[j]) = (p0, g, if kept { g / q } else { 0.0 });
+            inv_cross[j] = if kept { 1.0 / q } else { 0.0 };
         }
     }
-    // The weighted sums, in the order of the directions (part 0 back single scattering, 1
-    // front, 2 local backscatter): the weights, the unscattered light's sums
-    // (channel-independent) and the coefficients of the scattered share, c_side and c_back.
+    // The weighted sums of single scattering, in the order of the directions (part 0 back,
+    // 1 front): the weights, the unscattered light's sums (channel-independent) and the
+    // coefficients of the scattered share, c_side; and the local backscatter's weights.
     let mut wsum = [0.0f64; 3];
     let mut base = [0.0f64; 3];
     let mut lin = [0.0f64; 3];
-    let (mut c_side, mut c_back) = ([0.0f64; N], [0.0f64; N]);
+    let mut c_side = [0.0f64; N];
     let single = mode == Mode::Single;
     for j in 0..k {
         let side = if back[j] { 0 } else { 1 };
-        let (ws, wb, p0) = (w_s[j], w_b[j], p0s[j]);
+        let (ws, p0) = (w_s[j], p0s[j]);
         wsum[side] += ws;
-        wsum[2] += wb;
+        wsum[2] += w_b[j];
         base[side] += ws * p0;
-        base[2] += wb * p0;
         if single {
             continue;
         }
@@ -232,10 +237,8 @@ pub(super) fn ambient_n<const N: usize>(
         let kept = ms[j] > 1e-9;
         if !exact && !kept {
             lin[side] += ws * gs[j];
-            lin[2] += wb * gs[j];
         }
         c_side[j] = ws * hs[j];
-        c_back[j] = wb * hs[j];
     }
     // The channels' tables first, then their scattered shares together: per direction the
     // three channels' sums are independent, so the additions (in the order of the directions
@@ -246,6 +249,8 @@ pub(super) fn ambient_n<const N: usize>(
         ds.table.averages(theta_o, sigma[2]),
     ];
     let mut accs = [base; 3];
+    // Per channel and direction, the scattered share s_j (below).
+    let mut s = [[0.0f64; N]; 3];
     if !single {
         // Light reaching x from direction j: unscattered with probability p0, else
         // (1 - p0) forward-scattered through n >= 1 fibres with Zinke's d_f a_f^n. With the
@@ -255,7 +260,6 @@ pub(super) fn ambient_n<const N: usize>(
         // 1 - exp(-m) instead would count 13-41% of the light twice
         // toward the camera's side where kappa < 1 (docs/reference.md "Ambient").
         // With exact counts n = m and the share is a_f^n.
-        let mut s = [[0.0f64; N]; 3];
         for (sc, av) in s.iter_mut().zip(&avs) {
             if exact {
                 let ln_af = av.a_f.max(1e-300).ln();
@@ -275,12 +279,40 @@ pub(super) fn ambient_n<const N: usize>(
             let side = if back[j] { 0 } else { 1 };
             for (acc, sc) in accs.iter_mut().zip(&s) {
                 acc[side] += c_side[j] * sc[j];
-                acc[2] += c_back[j] * sc[j];
             }
         }
         for (acc, av) in accs.iter_mut().zip(&avs) {
-            for i in 0..3 {
+            for i in 0..2 {
                 acc[i] += lin[i] * av.a_f;
+            }
+        }
+    }
+    if dual {
+        // Local backscatter returns light that went on past x into the hair beyond it, toward
+        // -d_j: Zinke's A_b sums the paths that turn back after k fibres there (each crossed
+        // twice, a_f^{2k}), so n fibres beyond return the share 1 - a_f^{2n} of it. The count
+        // toward -d_j is that of the nearest direction of the set; with the grid n is 0 with
+        // probability p0, else Poisson given n >= 1 as above.
+        let opposite = grids.opposite();
+        for ((acc, sc), av) in accs.iter_mut().zip(&s).zip(&avs) {
+            let af2 = av.a_f * av.a_f;
+            let ln_af2 = af2.max(1e-300).ln();
+            let one_minus_af2 = 1.0 - af2;
+            for j in 0..k {
+                let o = opposite[j];
+                let mo = ms[o];
+                let returned = if exact {
+                    1.0 - exp_neg(mo * ln_af2)
+                } else {
+                    let e = (exp_neg(-mo * one_minus_af2) - e_m[o]).max(0.0) * inv_cross[o];
+                    (1.0 - p0s[o]) * (1.0 - if mo > 1e-9 { e } else { af2 })
+                };
+                let scattered = if exact || ms[j] > 1e-9 {
+                    hs[j] * sc[j]
+                } else {
+                    gs[j] * av.a_f
+                };
+                acc[2] += w_b[j] * returned * (p0s[j] + scattered);
             }
         }
     }
@@ -291,13 +323,13 @@ pub(super) fn ambient_n<const N: usize>(
         out[c] = av.a_b * o[0] + av.a_f * o[1];
         if dual {
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
-            // (dual_scattering/).
+            // (dual_scattering/); an environment's share of d_b is ENVIRONMENT_BACK_SHARE.
             let big_a = if c == 1 {
                 bs_g.a_b
             } else {
                 av.backscatter_energy()
             };
-            out[c] += ds.d_b * 4.0 * big_a * o[2];
+            out[c] += ds.d_b * ENVIRONMENT_BACK_SHARE * 4.0 * big_a * o[2];
         }
     }
     out

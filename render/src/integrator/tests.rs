@@ -2,6 +2,7 @@
 use super::*;
 use crate::bvh::FiberGeometry;
 use crate::camera::Projection;
+use crate::dual_scattering::ENVIRONMENT_BACK_SHARE;
 
 /// One ambient direction as seen from a shading point.
 #[derive(Clone, Copy, Default)]
@@ -118,9 +119,22 @@ fn ambient_reference_per_channel(
             ds.table.averages(theta_o, sigma[c])
         };
         let ln_af = av.a_f.max(1e-300).ln();
+        let af2 = av.a_f * av.a_f;
         // Weighted transmission per part: back single scattering, front, local backscatter.
         let mut acc = [0.0f64; 3];
-        for d in dirs.iter() {
+        for (j, d) in dirs.iter().enumerate() {
+            // The share of the local backscatter that the fibres beyond x toward -d_j return:
+            // 1 - a_f^{2n} for n fibres there (n of the direction nearest -d_j: exactly, or 0
+            // with probability p0 and else Poisson given n >= 1).
+            let o = &dirs[grids.opposite()[j]];
+            let returned = if exact {
+                1.0 - af2.powf(o.m)
+            } else if o.inv_p_cross > 0.0 {
+                let e = (exp_neg(-o.m * (1.0 - af2)) - o.e_m).max(0.0) * o.inv_p_cross;
+                (1.0 - o.p0) * (1.0 - e)
+            } else {
+                (1.0 - o.p0) * (1.0 - af2)
+            };
             // Light reaching x from this direction: unscattered with probability p0, else
             // (1 - p0) forward-scattered through n >= 1 fibres with Zinke's d_f a_f^n. With the
             // grid, n is Poisson of the grid's mean m given n >= 1: E[a_f^n | n >= 1] =
@@ -141,7 +155,7 @@ fn ambient_reference_per_channel(
                 }
             };
             acc[if d.back { 0 } else { 1 }] += d.w_single * t;
-            acc[2] += d.w_back * t;
+            acc[2] += d.w_back * returned * t;
         }
         let o = [0, 1, 2].map(|i| if wsum[i] > 0.0 { acc[i] / wsum[i] } else { 0.0 });
         out[c] = av.a_b * o[0] + av.a_f * o[1];
@@ -149,7 +163,7 @@ fn ambient_reference_per_channel(
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
             // (dual_scattering/).
             let bs = if c == 1 { bs_g } else { av.backscatter(ds.d_b) };
-            out[c] += ds.d_b * 4.0 * bs.a_b * o[2];
+            out[c] += ds.d_b * ENVIRONMENT_BACK_SHARE * 4.0 * bs.a_b * o[2];
         }
     }
     out
@@ -244,44 +258,49 @@ fn ambient_reference_scalar<const N: usize>(
     }
     // The weights, the unscattered light's weighted sums (channel-independent) and the
     // coefficients of the scattered share: part 0 back single scattering, 1 front, 2 local
-    // backscatter.
+    // backscatter (whose sums are per channel, below).
     let mut wsum = [0.0f64; 3];
     let mut base = [0.0f64; 3];
-    let mut coef = [[0.0f64; 3]; N];
+    let mut coef = [[0.0f64; 2]; N];
     // With the grid, directions with m <= 1e-9 take the m -> 0 limit of the scattered share,
     // a_f: `lin` holds their coefficients.
-    let mut lin = [0.0f64; 3];
+    let mut lin = [0.0f64; 2];
+    let p0_of = |j: usize| {
+        if exact {
+            (ms[j] == 0.0) as u8 as f64
+        } else {
+            e_p0[j]
+        }
+    };
+    // Per direction, the scattered share's weight g = (1 - p0) d_f and h, g over the Poisson
+    // probability of at least one fibre with the grid (g with exact counts; 0 where m <= 1e-9),
+    // and that probability inverted (0 where m <= 1e-9).
+    let mut g_h_inv = [(0.0f64, 0.0f64, 0.0f64); N];
     for j in 0..k {
         let w_single = geo[j] * e_ws[j];
         let w_back = if dual { geo[j] * e_wb[j] } else { 0.0 };
         let side = if back[j] { 0 } else { 1 };
         let m = ms[j];
-        let p0 = if exact {
-            (m == 0.0) as u8 as f64
-        } else {
-            e_p0[j]
-        };
+        let p0 = p0_of(j);
         wsum[side] += w_single;
         wsum[2] += w_back;
         base[side] += w_single * p0;
-        base[2] += w_back * p0;
+        let g = (1.0 - p0) * ds.d_f;
+        g_h_inv[j] = if exact {
+            (g, g, 0.0)
+        } else if m > 1e-9 {
+            let q = one_minus_exp_neg(m, e_m[j]);
+            (g, g / q, 1.0 / q)
+        } else {
+            (g, 0.0, 0.0)
+        };
         if mode == Mode::Single {
             continue;
         }
-        // The scattered share's weight, (1 - p0) d_f, over the Poisson probability of at
-        // least one fibre with the grid.
-        let g = (1.0 - p0) * ds.d_f;
-        let h = if exact {
-            g
-        } else if m > 1e-9 {
-            g / one_minus_exp_neg(m, e_m[j])
-        } else {
+        if !exact && m <= 1e-9 {
             lin[side] += w_single * g;
-            lin[2] += w_back * g;
-            0.0
-        };
-        coef[j][side] = w_single * h;
-        coef[j][2] = w_back * h;
+        }
+        coef[j][side] = w_single * g_h_inv[j].1;
     }
     let mut out = [0.0; 3];
     let mut s = [0.0f64; N];
@@ -313,21 +332,46 @@ fn ambient_reference_scalar<const N: usize>(
                 }
             }
             for (sj, cj) in s[..k].iter().zip(&coef[..k]) {
-                for i in 0..3 {
+                for i in 0..2 {
                     acc[i] += cj[i] * sj;
                 }
             }
-            for i in 0..3 {
+            for i in 0..2 {
                 acc[i] += lin[i] * av.a_f;
+            }
+        }
+        if dual {
+            // The local backscatter of the light from direction j, times the share that the n
+            // fibres beyond x toward -d_j return, 1 - a_f^{2n} (n of the direction nearest
+            // -d_j).
+            let af2 = av.a_f * av.a_f;
+            let ln_af2 = af2.max(1e-300).ln();
+            let one_minus_af2 = 1.0 - af2;
+            for j in 0..k {
+                let o = grids.opposite()[j];
+                let mo = ms[o];
+                let returned = if exact {
+                    1.0 - exp_neg(mo * ln_af2)
+                } else {
+                    let e = (exp_neg(-mo * one_minus_af2) - e_m[o]).max(0.0) * g_h_inv[o].2;
+                    (1.0 - p0_of(o)) * (1.0 - if mo > 1e-9 { e } else { af2 })
+                };
+                let (g, h, _) = g_h_inv[j];
+                let scattered = if exact || ms[j] > 1e-9 {
+                    h * s[j]
+                } else {
+                    g * av.a_f
+                };
+                acc[2] += geo[j] * e_wb[j] * returned * (p0_of(j) + scattered);
             }
         }
         let o = [0, 1, 2].map(|i| if wsum[i] > 0.0 { acc[i] / wsum[i] } else { 0.0 });
         out[c] = av.a_b * o[0] + av.a_f * o[1];
         if dual {
             // f_back does not depend on phi and its energy over the sphere is 4 A_b
-            // (dual_scattering/).
+            // (dual_scattering/); an environment's share of d_b is ENVIRONMENT_BACK_SHARE.
             let bs = if c == 1 { bs_g } else { av.backscatter(ds.d_b) };
-            out[c] += ds.d_b * 4.0 * bs.a_b * o[2];
+            out[c] += ds.d_b * ENVIRONMENT_BACK_SHARE * 4.0 * bs.a_b * o[2];
         }
     }
     out
