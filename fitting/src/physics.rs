@@ -92,6 +92,26 @@ impl PixelPhysics for RenderPhysics {
             _ => self.dual.shade_rgb(wi, wo, tangent, sigma_a, n_fibres),
         }
     }
+    fn shade3_environment(
+        &self,
+        wi: DVec3,
+        wo: DVec3,
+        tangent: DVec3,
+        sigma_a: [f64; 3],
+        n_fibres: f64,
+        back_share: f64,
+    ) -> [f64; 3] {
+        let single = match &self.visible {
+            Some(v) if n_fibres.is_nan() || n_fibres < 1.0 => {
+                let a = FiberAngles::from_directions(wi, wo, tangent);
+                let l = v.lobes_rgb_masked(&a, sigma_a, self.dual.direct_lobes);
+                Some([0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c]))
+            }
+            _ => None,
+        };
+        self.dual
+            .shade_rgb_environment(wi, wo, tangent, sigma_a, n_fibres, single, back_share)
+    }
     /// R = S_R cos(theta_i) (the contract's radiance convention L = E S cos(theta_i)).
     fn shade_r(&self, wi: DVec3, wo: DVec3, tangent: DVec3) -> f64 {
         let a = FiberAngles::from_directions(wi, wo, tangent);

@@ -32,6 +32,7 @@
 //!   and an along-strand term (d . tangent), which a strand at in-plane angle alpha sees as
 //!   sin(alpha) of a brighter-above term d_y (its across part vanishes by mirror symmetry).
 use glam::DVec3;
+use melanin_physics::dual_scattering::ENVIRONMENT_BACK_SHARE;
 use rayon::prelude::*;
 
 /// The physics the surrogate tabulates: one channel of the forward model of melanin-render
@@ -55,6 +56,22 @@ pub trait PixelPhysics: Sync {
     }
     /// The R lobe alone (single surface reflection, independent of sigma_a), same units.
     fn shade_r(&self, wi: DVec3, wo: DVec3, tangent: DVec3) -> f64;
+    /// [`PixelPhysics::shade3`] for one direction of an environment: the local backscatter
+    /// (if the model has one) scaled by `back_share` (the renderer's
+    /// `ENVIRONMENT_BACK_SHARE` times the probability of hair beyond the point along the
+    /// light's travel). Models without a local backscatter ignore it.
+    fn shade3_environment(
+        &self,
+        wi: DVec3,
+        wo: DVec3,
+        tangent: DVec3,
+        sigma_a: [f64; 3],
+        n_fibres: f64,
+        back_share: f64,
+    ) -> [f64; 3] {
+        let _ = back_share;
+        self.shade3(wi, wo, tangent, sigma_a, n_fibres)
+    }
 }
 
 /// Largest sigma_a tabulated, per unit radius: rho_e = rho_p = 1 gives 33 (1.37 + 1.05) = 79.9
@@ -67,7 +84,7 @@ pub const SIGMA_MAX: f64 = 80.0;
 /// multiple-scattering paths: a factor 2.4 between sigma_a 0 and 0.1 for a blonde swatch),
 /// is interpolated with errors up to 15 % at sigma_a 0.05 and 4 % at 0.15 (docs/reference.md,
 /// "Known limits"); a smaller s0 follows it (0.05: within 1e-3).
-pub const SIGMA_SCALE: f64 = 1.0;
+pub const SIGMA_SCALE: f64 = 0.05;
 
 /// A uniform grid in x = ln(1 + sigma_a / [`SIGMA_SCALE`]) on [0, x(SIGMA_MAX)]: the response
 /// changes fastest at small sigma_a (blonde) and slowly for dark hair, and the grid follows that.
@@ -345,7 +362,8 @@ fn triples(grid: &SigmaGrid) -> Vec<[f64; 3]> {
         .collect()
 }
 
-/// Response over the grid for one geometry and depth layer.
+/// Response over the grid for one geometry and depth layer: of a light, or with `back_share`
+/// of one direction of an environment ([`PixelPhysics::shade3_environment`]).
 fn eval_curve(
     physics: &dyn PixelPhysics,
     grid: &SigmaGrid,
@@ -353,10 +371,14 @@ fn eval_curve(
     wi: DVec3,
     u: DVec3,
     n: f64,
+    back_share: Option<f64>,
 ) -> Vec<f64> {
     let mut v = Vec::with_capacity(grid.n + 2);
     for t in tr {
-        v.extend_from_slice(&physics.shade3(wi, DVec3::Z, u, *t, n));
+        v.extend_from_slice(&match back_share {
+            None => physics.shade3(wi, DVec3::Z, u, *t, n),
+            Some(b) => physics.shade3_environment(wi, DVec3::Z, u, *t, n, b),
+        });
     }
     v.truncate(grid.n);
     v
@@ -488,9 +510,15 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Amb
             let mut acc = vec![0.0; grid.n];
             if j == usize::MAX {
                 let n = behind_depth(w_dir, 0.0, config.behind_fibres);
+                // Light from behind travels on toward the camera: hair beyond the visible
+                // point, to return it, is there with the probability of at least one fibre
+                // toward the mirrored direction.
+                let mirrored = DVec3::new(w_dir.x, w_dir.y, -w_dir.z);
+                let beyond = 1.0 - depth_weights(occlusion_depth(mirrored, 0.0), config.layers)[0];
+                let back = Some(ENVIRONMENT_BACK_SHARE * beyond);
                 for (nk, nw) in count_spread(n) {
                     for &(tau, tw) in &tilts {
-                        let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), nk);
+                        let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), nk, back);
                         for (a, v) in acc.iter_mut().zip(c) {
                             *a += nw * dw * tw * sanitize(v);
                         }
@@ -502,8 +530,18 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Amb
             if pj < 1e-4 {
                 return (acc, 0.0, 0.0);
             }
+            // (Light from the camera's side always has the hair layer beyond the point.)
+            let back = Some(ENVIRONMENT_BACK_SHARE);
             for &(tau, tw) in &tilts {
-                let c = eval_curve(physics, &grid, &tr, w_dir, tangent(0.0, tau), j as f64);
+                let c = eval_curve(
+                    physics,
+                    &grid,
+                    &tr,
+                    w_dir,
+                    tangent(0.0, tau),
+                    j as f64,
+                    back,
+                );
                 for (a, v) in acc.iter_mut().zip(c) {
                     *a += pj * dw * tw * sanitize(v);
                 }
@@ -552,7 +590,7 @@ pub fn build_tables_with_ambient(
             let alpha = bin_centre(b, config.angle_bins);
             let mut acc = vec![0.0; grid.n];
             for &(tau, w) in &tilts {
-                let c = eval_curve(physics, &grid, &tr, wi, tangent(alpha, tau), j as f64);
+                let c = eval_curve(physics, &grid, &tr, wi, tangent(alpha, tau), j as f64, None);
                 for (a, v) in acc.iter_mut().zip(c) {
                     *a += w * sanitize(v);
                 }
