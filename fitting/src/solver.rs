@@ -7,15 +7,15 @@
 //! it: starts are floored at rho = [`START_FLOOR`].
 //!
 //! Starts: the absorption inverse of the observed colour. For each t-bin and channel, the 1-D
-//! response table is inverted for the sigma_a that makes the observed mean at the start
-//! exposure (bisection: the response falls monotonically with sigma_a), then
-//! `melanin_from_sigma_a` gives (rho_e, rho_p), and each knot takes the hat-weighted mean of the
-//! bins around it. With exposure "auto" the exposure is not known, so a few exposures spanning
-//! the feasible range are tried and the best two kept. Because eumelanin and pheomelanin trade
-//! off (both darken, with different hues), a second start with more pheomelanin guards against
-//! the local minimum on the other side. Everything is deterministic: the finite-difference
-//! gradient is evaluated in a fixed order, and the optional random starts ([`FitOptions`],
-//! `melanin fit --starts N --seed S`) come from a seeded generator, so the same seed gives the
+//! response table is inverted for the sigma_a that makes the observed mean at the start exposure
+//! (bisection: the response falls monotonically with sigma_a), then `melanin_from_sigma_a` gives
+//! (rho_e, rho_p), and each knot takes the hat-weighted mean of the bins around it. With exposure
+//! "auto" the exposure is not known, so a few exposures spanning the feasible range are tried, and
+//! the best start of each is run besides the best overall. Because eumelanin and pheomelanin trade
+//! off (both darken, with different hues), a second start with more pheomelanin guards against the
+//! local minimum on the other side. Everything is deterministic: the finite-difference gradient is
+//! evaluated in a fixed order, and the optional random starts ([`FitOptions`], `melanin fit
+//! --starts N --seed S`) come from a seeded generator, so the same seed gives the
 //! same fit. By default there are none.
 //!
 //! Random starts (`--starts N`; tests/fit_starts.rs checks that 20 of them agree): each draws every
@@ -231,8 +231,8 @@ pub fn solve(obj: &Objective, base: &Physical, quick: bool) -> Solution {
 /// ones (module doc).
 pub fn solve_with(obj: &Objective, base: &Physical, quick: bool, opts: FitOptions) -> Solution {
     let bases = start_bases(obj, base);
-    let mut scored = ranked_starts(obj, &bases);
-    scored.truncate(if quick { 2 } else { 4 });
+    let scored = ranked_starts(obj, &bases);
+    let scored = with_each_exposure(obj, scored, if quick { 2 } else { 4 }, !quick);
     // Two stages: a short run from each start, then the best one to convergence.
     let short = if quick { 40 } else { 50 };
     let n = scored.len();
@@ -334,6 +334,30 @@ pub fn ranked_starts(obj: &Objective, bases: &[Physical]) -> Vec<(f64, Vec<f64>)
     let mut scored: Vec<(f64, Vec<f64>)> = starts.into_iter().map(|p| (obj.cost(&p), p)).collect();
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     scored
+}
+
+/// The first `keep` of `scored` (lowest start cost first) and, with `each_exposure` where the
+/// exposure is fitted, the best start of every exposure candidate not among them: the lowest
+/// start costs can all lie in one basin of the exposure-darkness trade-off (a dim exposure with
+/// near-white hair against the true exposure with brown hair), which the short runs do not
+/// leave.
+fn with_each_exposure(
+    obj: &Objective,
+    scored: Vec<(f64, Vec<f64>)>,
+    keep: usize,
+    each_exposure: bool,
+) -> Vec<(f64, Vec<f64>)> {
+    let Some(ei) = obj.layout.exposure.filter(|_| each_exposure) else {
+        return scored.into_iter().take(keep).collect();
+    };
+    let mut out: Vec<(f64, Vec<f64>)> = Vec::new();
+    for (i, (c, p)) in scored.into_iter().enumerate() {
+        let new_exposure = out.iter().all(|(_, q)| q[ei].to_bits() != p[ei].to_bits());
+        if i < keep || new_exposure {
+            out.push((c, p));
+        }
+    }
+    out
 }
 
 /// Random start `index` under `seed` (module doc).
