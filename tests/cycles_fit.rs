@@ -1,13 +1,13 @@
 //! `melanin fit` of the three Blender Cycles renders (data/cycles/renders/: another renderer, its
 //! own implementation of Chiang et al. 2016, path traced through the swatch) with the fit specs
-//! shipped beside them, their `"fiber"` key removed so that the fit uses the default fibre model,
-//! as a user's spec without one would.
+//! shipped beside them, whose `"fiber"` is Cycles' fibre: the default Chiang model and its
+//! default parameters, with Cycles' form of the cuticle tilt (`"tilt_side": "light"`).
 //!
 //! Asserted, at every t of the fitted range:
 //! * rho_e within 0.02 of the truth wherever the truth is at most 0.3;
 //! * rho_p within 0.03 of the truth wherever rho_e is at most 0.2, on the uniform light blonde;
 //! * the ombre's dark root (rho_e 0.40) within 2 reported std;
-//! * the fit's fibre is the default model's, with its default parameters (Cycles' own).
+//! * the fit's fibre is Chiang's with Cycles' parameters and form of the tilt.
 //!
 //! Not asserted, because the fit does not meet it: rho_p at the ombre's tip (truth 0.08, fitted
 //! 0.00, within its std; docs/reference.md, "Validation against Blender Cycles").
@@ -68,13 +68,11 @@ fn fitted(curve: &Value, t: f64) -> (f64, f64) {
 }
 
 fn fit(case: &str, dir: &Path) -> Value {
-    cycles_renders::fit_render(case, dir, |spec| {
-        spec.as_object_mut().unwrap().remove("fiber");
-    })
+    cycles_renders::fit_render(case, dir, |_| {})
 }
 
 #[test]
-fn the_default_fibre_fits_the_cycles_renders() {
+fn the_cycles_fibre_fits_the_cycles_renders() {
     let dir = std::env::temp_dir().join(format!("melanin_cycles_fit_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     println!("| case | t | rho_e fit +- std (truth) | rho_p fit +- std (truth) |");
@@ -87,7 +85,8 @@ fn the_default_fibre_fits_the_cycles_renders() {
         .unwrap();
         let sw = &meta["regions"]["swatch"];
         let doc = fit(case, &dir);
-        assert_eq!(doc["fiber"]["model"], "chiang", "{case}: the default fibre");
+        assert_eq!(doc["fiber"]["model"], "chiang", "{case}: Chiang's fibre");
+        assert_eq!(doc["fiber"]["tilt_side"], "light", "{case}: Cycles' tilt");
         for (key, want) in [
             ("eta", 1.55),
             ("beta_m", 0.3),
