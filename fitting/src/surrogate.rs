@@ -79,11 +79,11 @@ pub trait PixelPhysics: Sync {
 pub const SIGMA_MAX: f64 = 80.0;
 
 /// The scale s0 of the table grid's coordinate x = ln(1 + sigma_a / s0), per unit radius: the
-/// grid is uniform in sigma_a well below s0 and logarithmic above. At s0 = 1 the nodes near
-/// sigma_a = 0 are 0.1 apart, and light hair's response, which falls steeply there (its long
-/// multiple-scattering paths: a factor 2.4 between sigma_a 0 and 0.1 for a blonde swatch),
-/// is interpolated with errors up to 15 % at sigma_a 0.05 and 4 % at 0.15 (docs/reference.md,
-/// "Known limits"); a smaller s0 follows it (0.05: within 1e-3).
+/// grid is uniform in sigma_a well below s0 and logarithmic above. Light hair's response falls
+/// steeply near sigma_a = 0 (its long multiple-scattering paths: a factor 2.4 between sigma_a
+/// 0 and 0.1 for a blonde swatch); with 48 nodes and s0 = 0.05 the tables follow it and the
+/// darker hair's slow fall alike to about 1e-3 at the midpoints between nodes
+/// (`eval/examples/pixel_model_at_truth.rs`), where s0 = 1 erred by 15 % at sigma_a 0.05.
 pub const SIGMA_SCALE: f64 = 0.05;
 
 /// A uniform grid in x = ln(1 + sigma_a / [`SIGMA_SCALE`]) on [0, x(SIGMA_MAX)]: the response

@@ -353,10 +353,10 @@ fn dual_agrees_with_path_on_a_small_swatch_fast() {
 }
 
 /// The converged statement: dual within the converged bounds of [`DUAL_VS_PATH`] of a
-/// 1024-spp path reference on the crop means, for blonde, brown and black. About 5 minutes on 2 cores:
+/// 1024-spp path reference on the crop means, for blonde, brown and black. About 2 minutes on 2 cores:
 /// `cargo test --release -p melanin-render --test render -- --ignored --nocapture`.
 #[test]
-#[ignore = "slow (about 10 min on 2 cores, 1024-spp path references); the always-run _fast variant checks the same at 16 spp"]
+#[ignore = "slow (about 2 min on 2 cores, 1024-spp path references); the always-run _fast variant checks the same at 16 spp"]
 fn dual_agrees_with_path_on_a_small_swatch_converged() {
     for (name, model, e, p, bound, _) in DUAL_VS_PATH {
         let (de, d, r) = dual_vs_path(model, e, p, 48, 64, 1024);
