@@ -25,8 +25,8 @@
 //! * **Terms** ([`plan_terms`]): a probe of camera rays (one per cell of a coarse grid over the
 //!   image) meets the hair; at each hit the dual-scattering model is split into its parts per
 //!   light (direct R, TT, TRT; global multiple scattering; local backscatter) and the ambient
-//!   environment's largest possible share (unoccluded: a_b + a_f + 4 d_b A_b times its
-//!   radiance) is added. A part is skipped when its share of the hair's mean radiance is at most
+//!   environment's largest possible share (unoccluded: a_b + a_f + 4 s_env d_b A_b times its
+//!   radiance, s_env = `ENVIRONMENT_BACK_SHARE`) is added. A part is skipped when its share of the hair's mean radiance is at most
 //!   the bound in every channel and, at the 95th percentile of probe hits, the part is at most
 //!   [`P95_FACTOR`] times the bound of the mean hair radiance (so no sizeable area of the image
 //!   changes by much more than the bound); the shares of everything skipped must add up to at

@@ -1,6 +1,7 @@
 //! The probe: camera rays on a coarse grid over the image, and at each hit on the hair the
 //! dual-scattering radiance split into its parts per light, with the ambient's upper bound
 //! ([`HitParts`]).
+use crate::dual_scattering::ENVIRONMENT_BACK_SHARE;
 use crate::fiber_model::FiberModel;
 use crate::integrator::RenderScene;
 use crate::marschner::FiberAngles;
@@ -64,7 +65,9 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
             for (c, &s) in sigma.iter().enumerate() {
                 let av = ds.table.averages(theta_o, s);
                 let bs = av.backscatter(ds.d_b);
-                hp.ambient_max[c] = scene.ambient[c] * (av.a_b + av.a_f + 4.0 * ds.d_b * bs.a_b);
+                // The ambient term unoccluded, with the hair beyond returning all it can.
+                let back = 4.0 * ds.d_b * ENVIRONMENT_BACK_SHARE * bs.a_b;
+                hp.ambient_max[c] = scene.ambient[c] * (av.a_b + av.a_f + back);
             }
             Some(hp)
         })
