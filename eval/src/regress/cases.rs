@@ -498,7 +498,7 @@ pub fn cases(suite: Suite) -> Vec<Case> {
             expected_failure: Some(
                 "the environment is not in the fitter's light model (one key light and a uniform \
                  ambient): on light hair its extra light reads as less melanin, with a std that \
-                 does not cover it (rho_e 0.061 +- 0.003 for 0.08)",
+                 does not cover it (rho_e 0.00 +- 0.035, rho_p 0.13 +- 0.012 for 0.08, 0.05)",
             ),
             ..photo_case(
                 "photo_chart_warm",
