@@ -10,7 +10,10 @@
 //! and at a grazing view, far in that Gaussian's tail, the widening raises f_back faster than
 //! A_b lowers it (at the worst direction found, rho_e 0 -> 0.03: A_b 0.43 -> 0.30, the
 //! backscatter term 0.078 -> 0.092). The test bounds that known limit so that it cannot grow
-//! unnoticed.
+//! unnoticed. Taking the lobe's shift and spread from the non-absorbing fibre (its energy from
+//! the absorbing one) makes both models monotone to 6e-5, but renders Cycles' light blonde 12 %
+//! darker in `dual` (the lobe's shape matters where A_b is large), so the model keeps Zinke's
+//! per-absorption shape.
 use glam::DVec3;
 use melanin_physics::absorption::sigma_a_rho;
 use melanin_physics::chiang::{Chiang, ChiangParams};
@@ -75,7 +78,8 @@ fn worst_rise(dual: &DualScattering) -> (f64, String) {
 fn chiang_dual_radiance_is_non_increasing_in_melanin() {
     let dual = DualScattering::new(Chiang::new(ChiangParams::default()));
     let (rise, at) = worst_rise(&dual);
-    // The tables' interpolation may wiggle a little; measured 2.3e-4.
+    println!("worst rise {rise:.4e} at {at}");
+    // The tables' interpolation may wiggle a little; measured 8e-5.
     assert!(rise < 1e-3, "radiance rose by {rise:.3e} relative at {at}");
 }
 
@@ -83,6 +87,7 @@ fn chiang_dual_radiance_is_non_increasing_in_melanin() {
 fn marschner_dual_radiance_rise_with_melanin_stays_within_its_known_limit() {
     let dual = DualScattering::new(Marschner::new(FiberParams::default()));
     let (rise, at) = worst_rise(&dual);
+    println!("worst rise {rise:.4e} at {at}");
     // Measured 0.068 (the grazing-view defect described above).
     assert!(rise < 0.1, "radiance rose by {rise:.3e} relative at {at}");
 }
