@@ -11,6 +11,7 @@ mod cli_error;
 mod export_cmd;
 mod fit_bench;
 mod fit_cmd;
+mod logger;
 mod plan_cmd;
 mod regress_cmd;
 mod render_cmd;
@@ -64,6 +65,10 @@ subcommands! {
 struct Cli {
     #[command(subcommand)]
     command: Command,
+
+    /// Print the libraries' debug messages (the optimiser's trace) to stderr.
+    #[arg(long, global = true)]
+    debug: bool,
 }
 
 fn main() -> ExitCode {
@@ -76,6 +81,7 @@ fn main() -> ExitCode {
             return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
         }
     };
+    logger::install(cli.debug);
     match cli.command.run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

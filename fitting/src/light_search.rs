@@ -318,9 +318,9 @@ impl Search {
         s2: f64,
     ) -> (SearchReport, String) {
         let plausible = self.plausible(s2);
-        if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
+        if log::log_enabled!(log::Level::Debug) {
             for c in &self.scored {
-                eprintln!(
+                log::debug!(
                     "cand {:.2?} cost {:.2} score {:.2} prior {:.2} rho_e {:.3?} rho_p {:.3?}",
                     c.dir,
                     c.cost,
@@ -330,7 +330,7 @@ impl Search {
                     c.physical.rho_p
                 );
             }
-            eprintln!("light search rounds {:?}", self.rounds);
+            log::debug!("light search rounds {:?}", self.rounds);
         }
         for (r, reg) in regions.iter_mut().enumerate() {
             for k in 0..reg.std_e.len() {

@@ -109,11 +109,9 @@ pub fn lbfgs(obj: &Objective, p0: Vec<f64>, max_iters: u64) -> (Vec<f64>, f64, u
         Ok((p, st.get_best_cost(), st.get_iter()))
     };
     let r = run();
-    if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
-        match &r {
-            Ok((_, c, it)) => eprintln!("lbfgs: cost {c0} -> {c} in {it} iterations"),
-            Err(e) => eprintln!("lbfgs: {e}"),
-        }
+    match &r {
+        Ok((_, c, it)) => log::debug!("lbfgs: cost {c0} -> {c} in {it} iterations"),
+        Err(e) => log::debug!("lbfgs: {e}"),
     }
     match r {
         Ok((p, c, it)) if c.is_finite() && c <= c0 => (p, c, it),

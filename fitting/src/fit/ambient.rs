@@ -272,9 +272,9 @@ pub fn ambient_marginal(
     nodes.extend(high);
     nodes.sort_by(|a, b| a.log_ambient.total_cmp(&b.log_ambient));
     let weights = profile_weights(&nodes.iter().map(|n| n.log_post).collect::<Vec<_>>(), 1.0);
-    if std::env::var_os("MELANIN_FIT_DEBUG").is_some() {
+    if log::log_enabled!(log::Level::Debug) {
         for (n, w) in nodes.iter().zip(&weights) {
-            eprintln!(
+            log::debug!(
                 "ambient node {:.4}: cost {:.3} weight {:.3} rho_e {:.3?} +- {:.3?} rho_p {:.3?} +- {:.3?} R {:.3}",
                 n.log_ambient.exp(), n.cost, w, n.rho_e, n.std_e, n.rho_p, n.std_p, n.physical.specular
             );
