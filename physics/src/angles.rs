@@ -4,6 +4,7 @@
 //! theta is the angle of a direction to the fibre's normal plane (sin theta = w . u with the
 //! tangent u pointing root -> tip), phi the relative azimuth phi_r - phi_i about u; directions
 //! point away from the fibre.
+use crate::error::ParamError;
 use crate::sampling::orthonormal_basis;
 use glam::DVec3;
 use std::f64::consts::{PI, TAU};
@@ -84,10 +85,13 @@ impl FiberAngles {
         wi: DVec3,
         wo: DVec3,
         tangent: DVec3,
-    ) -> Result<FiberAngles, String> {
+    ) -> Result<FiberAngles, ParamError> {
         let unit = |v: DVec3, name: &str| {
-            v.try_normalize()
-                .ok_or_else(|| format!("{name} {v} is zero or not finite: it has no direction"))
+            v.try_normalize().ok_or_else(|| {
+                ParamError(format!(
+                    "{name} {v} is zero or not finite: it has no direction"
+                ))
+            })
         };
         let u = unit(tangent, "fibre tangent")?;
         let wi = unit(wi, "light direction")?;

@@ -18,6 +18,7 @@
 //! Cycles renders); see [`crate::chiang`], "Cuticle tilt". The Marschner keys are [`FiberSpec`]'s; Marschner's cuticle tilt
 //! `alpha_r_deg` has the opposite sign convention (negative is toward the root).
 use crate::chiang::{Chiang, ChiangParams, TiltSide};
+use crate::error::ParamError;
 use crate::fiber::Fiber;
 use crate::marschner::{FiberParams, FiberSpec, Marschner};
 use serde::{Deserialize, Serialize};
@@ -72,14 +73,14 @@ const MARSCHNER_KEYS: [&str; 8] = [
 
 impl FiberConfig {
     /// The defaults of the model named `model` (one of [`MODELS`]).
-    pub fn default_for(model: &str) -> Result<FiberConfig, String> {
+    pub fn default_for(model: &str) -> Result<FiberConfig, ParamError> {
         match model {
             "marschner" => Ok(FiberConfig::Marschner(FiberParams::default())),
             "chiang" => Ok(FiberConfig::Chiang(ChiangParams::default())),
-            other => Err(format!(
+            other => Err(ParamError(format!(
                 "`model` = \"{other}\" is not a fibre model (valid: {})",
                 MODELS.join(", ")
-            )),
+            ))),
         }
     }
 
@@ -93,15 +94,17 @@ impl FiberConfig {
 
     /// Parses and validates a `"fiber"` object. Errors name the offending key (without the
     /// `fiber.` prefix, which the caller adds).
-    pub fn from_json(v: &Value) -> Result<FiberConfig, String> {
+    pub fn from_json(v: &Value) -> Result<FiberConfig, ParamError> {
         let Value::Object(obj) = v else {
-            return Err(format!("must be a JSON object, got {v}"));
+            return Err(ParamError(format!("must be a JSON object, got {v}")));
         };
         let mut rest: Map<String, Value> = obj.clone();
         let model = match rest.remove("model") {
             None => DEFAULT_MODEL.to_string(),
             Some(Value::String(s)) => s,
-            Some(other) => return Err(format!("`model` must be a string, got {other}")),
+            Some(other) => {
+                return Err(ParamError(format!("`model` must be a string, got {other}")))
+            }
         };
         let other_keys: &[&str] = match model.as_str() {
             "marschner" => &CHIANG_KEYS,
@@ -120,26 +123,28 @@ impl FiberConfig {
                 } else {
                     "chiang"
                 };
-                return Err(format!(
+                return Err(ParamError(format!(
                     "key `{k}` is a parameter of the {belongs} model, not of `model` = \"{model}\" \
                      (set \"model\": \"{belongs}\", or use {})",
                     own_keys.join(", ")
-                ));
+                )));
             }
         }
         let rest = Value::Object(rest);
         match FiberConfig::default_for(&model)? {
             FiberConfig::Marschner(_) => {
-                let s: FiberSpec = serde_json::from_value(rest).map_err(|e| e.to_string())?;
+                let s: FiberSpec =
+                    serde_json::from_value(rest).map_err(|e| ParamError(e.to_string()))?;
                 Ok(FiberConfig::Marschner(s.to_params()?))
             }
             FiberConfig::Chiang(d) => {
                 if let Some(t) = rest.get("tilt_side").filter(|t| !t.is_string()) {
-                    return Err(format!(
+                    return Err(ParamError(format!(
                         "`tilt_side` must be \"view\" or \"light\", got {t}"
-                    ));
+                    )));
                 }
-                let s: ChiangSpec = serde_json::from_value(rest).map_err(|e| e.to_string())?;
+                let s: ChiangSpec =
+                    serde_json::from_value(rest).map_err(|e| ParamError(e.to_string()))?;
                 let p = ChiangParams {
                     eta: s.eta.unwrap_or(d.eta),
                     beta_m: s.beta_m.unwrap_or(d.beta_m),
@@ -151,7 +156,7 @@ impl FiberConfig {
                     },
                 };
                 p.validate()
-                    .map_err(|e| e.replace("`alpha`", "`alpha_deg` (as radians)"))?;
+                    .map_err(|e| ParamError(e.0.replace("`alpha`", "`alpha_deg` (as radians)")))?;
                 Ok(FiberConfig::Chiang(p))
             }
         }
@@ -183,7 +188,7 @@ impl FiberConfig {
     }
 
     /// Ok, or Err naming the first parameter out of range (the model's own `validate`).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         match self {
             FiberConfig::Marschner(p) => p.validate(),
             FiberConfig::Chiang(p) => p.validate(),
@@ -192,7 +197,7 @@ impl FiberConfig {
 
     /// The model itself, with its tables (Chiang's far-field tables, Marschner's residual and
     /// energy tables). Errors only for parameters that fail validation.
-    pub fn build(&self) -> Result<Fiber, String> {
+    pub fn build(&self) -> Result<Fiber, ParamError> {
         match self {
             FiberConfig::Marschner(p) => Ok(Fiber::Marschner(Marschner::try_new(*p)?)),
             FiberConfig::Chiang(p) => Ok(Fiber::Chiang(Chiang::try_new(*p)?)),
@@ -285,7 +290,7 @@ mod tests {
         ];
         for (v, key) in cases {
             let e = FiberConfig::from_json(&v).unwrap_err();
-            assert!(e.contains(key), "{v}: {e}");
+            assert!(e.message().contains(key), "{v}: {e}");
         }
     }
 

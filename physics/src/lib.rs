@@ -4,6 +4,7 @@
 //!   inverses and conversions (pbrt, Blender Cycles, Chiang 2016).
 //! * [`angles`]: the angles of a light/view pair about a fibre, the lobe slots, Fresnel.
 //! * [`fiber_model`]: the interface every fibre scattering model implements.
+//! * [`error`]: [`error::ParamError`], the error of the constructors and parsers.
 //! * [`fiber`]: the closed set of fibre models ([`fiber::Fiber`]) behind the interface.
 //! * [`fiber_config`]: the `"fiber"` JSON object of scenes and specs: which model, its parameters.
 //! * [`chiang`]: Chiang et al. 2016's energy-conserving fibre (R, TT, TRT, residual).
@@ -20,6 +21,7 @@ pub mod absorption;
 pub mod angles;
 pub mod chiang;
 pub mod dual_scattering;
+pub mod error;
 pub mod fiber;
 pub mod fiber_config;
 pub mod fiber_model;

@@ -104,11 +104,14 @@ fn validate_names_the_field_its_value_and_the_range() {
     ];
     for (p, name, range) in cases {
         let e = p.validate().unwrap_err();
-        assert!(e.contains(&format!("`{name}`")) && e.contains(range), "{e}");
+        assert!(
+            e.message().contains(&format!("`{name}`")) && e.message().contains(range),
+            "{e}"
+        );
         assert!(Chiang::try_new(p).is_err());
     }
     let e = ChiangParams { eta: 4.5, ..d }.validate().unwrap_err();
-    assert!(e.contains("4.5"), "the value is named: {e}");
+    assert!(e.message().contains("4.5"), "the value is named: {e}");
     // The ends of the ranges are valid.
     for p in [
         ChiangParams {

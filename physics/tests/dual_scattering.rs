@@ -377,12 +377,15 @@ fn resolution_validation_and_tiny_tables() {
         ..TableResolution::default()
     };
     let e = bad.validate().unwrap_err();
-    assert!(e.contains("n_theta") && e.contains(">= 3"), "{e}");
+    assert!(
+        e.message().contains("n_theta") && e.message().contains(">= 3"),
+        "{e}"
+    );
     let bad = TableResolution {
         sigma_max: f64::NAN,
         ..TableResolution::default()
     };
-    assert!(bad.validate().unwrap_err().contains("sigma_max"));
+    assert!(bad.validate().unwrap_err().message().contains("sigma_max"));
     // Out-of-range resolutions are brought into range, never a panic.
     let tiny = TableResolution {
         n_theta: 0,

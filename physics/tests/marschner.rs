@@ -1139,6 +1139,7 @@ fn angles_from_directions() {
     assert!(FiberAngles::try_from_directions(DVec3::Z, DVec3::Z, DVec3::ZERO).is_err());
     assert!(FiberAngles::try_from_directions(DVec3::ZERO, DVec3::Z, y)
         .unwrap_err()
+        .message()
         .contains("light"));
     // phi outside [-pi, pi] is wrapped before use.
     let m = Marschner::new(FiberParams::default());

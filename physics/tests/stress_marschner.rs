@@ -220,7 +220,7 @@ proptest! {
             prop_assert_eq!(v.is_ok(), in_range, "{:?}: {:?}", p, v);
         }
         if let Err(msg) = &v {
-            prop_assert!(msg.contains("fibre parameter `"), "message names no field: {msg}");
+            prop_assert!(msg.message().contains("fibre parameter `"), "message names no field: {msg}");
         }
         if v.is_ok() {
             let m = Marschner::new(p);
@@ -269,7 +269,7 @@ fn eccentricity_below_validate_range() {
             ..FiberParams::default()
         };
         let e = p.validate().unwrap_err();
-        assert!(e.contains("eccentricity"), "{e}");
+        assert!(e.message().contains("eccentricity"), "{e}");
     }
 }
 

@@ -443,7 +443,7 @@ impl SceneParts {
         keep: Option<&[bool]>,
         table: TableResolution,
     ) -> Result<(RenderScene, RenderSettings, SceneInfo), SceneError> {
-        table.validate().map_err(SceneError)?;
+        table.validate().map_err(|e| SceneError(e.0))?;
         let SceneParts {
             settings,
             camera,

@@ -82,6 +82,7 @@
 //! symmetric, so S(wi, wo) != S(wo, wi) in general. It is exactly reciprocal (far field) on the
 //! specular cone theta_i = -theta_r with alpha = 0, where every factor is symmetric; elsewhere
 //! the deviation is measured in `physics/tests/chiang.rs` (reciprocity_where_it_holds_and_how_far_elsewhere).
+use crate::error::ParamError;
 pub mod attenuation;
 pub mod azimuthal;
 pub mod far_field;
@@ -139,13 +140,13 @@ impl TiltSide {
     }
 
     /// The side named `s`, or Err listing the names.
-    pub fn from_name(s: &str) -> Result<TiltSide, String> {
+    pub fn from_name(s: &str) -> Result<TiltSide, ParamError> {
         match s {
             "view" => Ok(TiltSide::View),
             "light" => Ok(TiltSide::Light),
-            _ => Err(format!(
+            _ => Err(ParamError(format!(
                 "Chiang fibre parameter `tilt_side` = \"{s}\" is not known (valid: \"view\", \"light\")"
-            )),
+            ))),
         }
     }
 }
@@ -165,17 +166,17 @@ impl Default for ChiangParams {
 impl ChiangParams {
     /// Ok, or Err naming the first field out of range, its value and the valid range:
     /// eta in (1, 4], beta_m and beta_n in [0.01, 1], |alpha| <= 30 deg, all finite.
-    pub fn validate(&self) -> Result<(), String> {
-        fn check(name: &str, v: f64, ok: bool, range: &str) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
+        fn check(name: &str, v: f64, ok: bool, range: &str) -> Result<(), ParamError> {
             if !v.is_finite() {
-                return Err(format!(
+                return Err(ParamError(format!(
                     "Chiang fibre parameter `{name}` = {v} is not a finite number (valid: {range})"
-                ));
+                )));
             }
             if !ok {
-                return Err(format!(
+                return Err(ParamError(format!(
                     "Chiang fibre parameter `{name}` = {v} is out of range: must be {range}"
-                ));
+                )));
             }
             Ok(())
         }
@@ -242,7 +243,7 @@ impl Chiang {
     }
 
     /// [`Chiang::new`] after [`ChiangParams::validate`].
-    pub fn try_new(params: ChiangParams) -> Result<Chiang, String> {
+    pub fn try_new(params: ChiangParams) -> Result<Chiang, ParamError> {
         params.validate()?;
         Ok(Chiang::new(params))
     }

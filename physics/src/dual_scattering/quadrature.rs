@@ -1,5 +1,6 @@
 //! Direct quadrature of the averages for one fibre, and the resolution of their table.
 use super::Averages;
+use crate::error::ParamError;
 use crate::fiber_model::{FiberModel, MAX_LOBES};
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -40,16 +41,16 @@ impl Default for TableResolution {
 
 impl TableResolution {
     /// Checks every field; the error names the field, its value and the valid range.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let min = |name: &str, v: usize, m: usize| {
             if v < m {
-                Err(format!(
+                Err(ParamError(format!(
                     "table resolution `{name}` = {v} is too small: must be >= {m}"
-                ))
+                )))
             } else if v > 1 << 16 {
-                Err(format!(
+                Err(ParamError(format!(
                     "table resolution `{name}` = {v} is too large: must be <= 65536"
-                ))
+                )))
             } else {
                 Ok(())
             }
@@ -61,10 +62,10 @@ impl TableResolution {
         min("n_window", self.n_window, 2)?;
         min("n_theta_r", self.n_theta_r, 16)?;
         if !(self.sigma_max.is_finite() && self.sigma_max > 0.0) {
-            return Err(format!(
+            return Err(ParamError(format!(
                 "table resolution `sigma_max` = {} must be a finite number > 0",
                 self.sigma_max
-            ));
+            )));
         }
         Ok(())
     }

@@ -164,6 +164,7 @@
 //! [`Marschner::azimuthal`] averages N_TRT over a uniformly random orientation (what a pixel
 //! covering many fibres sees), by Gauss-Chebyshev quadrature in cos(2 phi_h);
 //! [`Marschner::azimuthal_oriented`] gives one orientation. a = 1 gives eta* = eta exactly.
+use crate::error::ParamError;
 mod caustic;
 mod energy;
 mod math;
@@ -252,7 +253,7 @@ impl Marschner {
 
     /// [`Marschner::new`] for parameters from outside the program: Err (naming the parameter
     /// and its valid range, [`FiberParams::validate`]) instead of the clamping of `new`.
-    pub fn try_new(params: FiberParams) -> Result<Marschner, String> {
+    pub fn try_new(params: FiberParams) -> Result<Marschner, ParamError> {
         params.validate()?;
         Ok(Marschner::new(params))
     }

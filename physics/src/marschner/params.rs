@@ -1,6 +1,7 @@
 //! Fibre parameters of the Marschner model: Marschner, Jensen, Cammarano, Worley, Hanrahan 2003,
 //! "Light scattering from human hair fibers" (SIGGRAPH), table 1. Radians inside; the JSON form ([`FiberSpec`]) uses
 //! degrees (`*_deg` keys).
+use crate::error::ParamError;
 use serde::{Deserialize, Serialize};
 
 /// Parameters of one fibre population (Marschner 2003, table 1). All angles in radians.
@@ -64,16 +65,16 @@ impl Default for FiberParams {
 pub const ECCENTRICITY_MIN: f64 = 0.75;
 pub const ECCENTRICITY_MAX: f64 = 1.0 / 0.75;
 
-fn check(name: &str, v: f64, ok: bool, range: &str) -> Result<(), String> {
+fn check(name: &str, v: f64, ok: bool, range: &str) -> Result<(), ParamError> {
     if !v.is_finite() {
-        return Err(format!(
+        return Err(ParamError(format!(
             "fibre parameter `{name}` = {v} is not a finite number"
-        ));
+        )));
     }
     if !ok {
-        return Err(format!(
+        return Err(ParamError(format!(
             "fibre parameter `{name}` = {v} is out of range: must be {range}"
-        ));
+        )));
     }
     Ok(())
 }
@@ -81,7 +82,7 @@ fn check(name: &str, v: f64, ok: bool, range: &str) -> Result<(), String> {
 impl FiberParams {
     /// Checks every field for finiteness and for the range in which the model is defined.
     /// The error names the field, its value and the valid range (radians for angles).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let max_alpha = 30f64.to_radians();
         let max_beta = 45f64.to_radians();
         check(
@@ -166,7 +167,7 @@ pub struct FiberSpec {
 
 impl FiberSpec {
     /// The parameters, with defaults for missing keys, degrees converted to radians, validated.
-    pub fn to_params(&self) -> Result<FiberParams, String> {
+    pub fn to_params(&self) -> Result<FiberParams, ParamError> {
         let d = FiberParams::default();
         let p = FiberParams {
             eta: self.eta.unwrap_or(d.eta),
@@ -182,9 +183,11 @@ impl FiberSpec {
         };
         // Name the JSON key (degrees) in the message, not the internal field.
         p.validate().map_err(|e| {
-            e.replace("`alpha_r`", "`alpha_r_deg` (as radians)")
-                .replace("`beta_r`", "`beta_r_deg` (as radians)")
-                .replace("`caustic_width`", "`caustic_width_deg` (as radians)")
+            ParamError(
+                e.0.replace("`alpha_r`", "`alpha_r_deg` (as radians)")
+                    .replace("`beta_r`", "`beta_r_deg` (as radians)")
+                    .replace("`caustic_width`", "`caustic_width_deg` (as radians)"),
+            )
         })?;
         Ok(p)
     }
@@ -270,9 +273,15 @@ mod tests {
             assert!(e.is_err(), "{p:?} should be rejected");
         }
         let msg = FiberParams { beta_r: 0.0, ..d }.validate().unwrap_err();
-        assert!(msg.contains("beta_r") && msg.contains('0'), "{msg}");
+        assert!(
+            msg.message().contains("beta_r") && msg.message().contains('0'),
+            "{msg}"
+        );
         let msg = FiberParams { eta: f64::NAN, ..d }.validate().unwrap_err();
-        assert!(msg.contains("eta") && msg.contains("finite"), "{msg}");
+        assert!(
+            msg.message().contains("eta") && msg.message().contains("finite"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -298,7 +307,7 @@ mod tests {
         assert!(e.to_string().contains("beta_deg"), "{e}");
         let s: FiberSpec = serde_json::from_str(r#"{"beta_r_deg": 0}"#).unwrap();
         let e = s.to_params().unwrap_err();
-        assert!(e.contains("beta_r_deg"), "{e}");
+        assert!(e.message().contains("beta_r_deg"), "{e}");
         assert!(serde_json::from_str::<FiberSpec>(r#"{"eta": "x"}"#).is_err());
     }
 }

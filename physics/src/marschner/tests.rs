@@ -56,7 +56,7 @@ fn try_new_refuses_what_new_would_clamp() {
         ..FiberParams::default()
     };
     let err = Marschner::try_new(bad).expect_err("an eccentricity of 0.2 is outside the range");
-    assert!(err.contains("eccentricity"), "{err}");
+    assert!(err.message().contains("eccentricity"), "{err}");
     assert!(Marschner::try_new(FiberParams {
         eta: f64::NAN,
         ..FiberParams::default()

@@ -29,7 +29,7 @@ pub fn build_scene(
     table: TableResolution,
 ) -> Result<BuiltScene, SceneError> {
     let parts = sf.parts(overrides)?;
-    table.validate().map_err(SceneError)?;
+    table.validate().map_err(|e| SceneError(e.0))?;
     let culling = if cull != Cull::Off {
         Some(decide_culling(&parts, cull))
     } else {

@@ -1,0 +1,22 @@
+//! The error of the physics layer's constructors and parsers.
+use thiserror::Error;
+
+/// A fibre model's or a table's parameter out of its range, or a malformed `fiber` object: the
+/// message names the key, the value and what is accepted.
+#[derive(Clone, Debug, PartialEq, Eq, Error)]
+#[error("{0}")]
+pub struct ParamError(pub String);
+
+impl ParamError {
+    /// The message.
+    pub fn message(&self) -> &str {
+        &self.0
+    }
+}
+
+/// Callers whose own errors are messages keep `?`.
+impl From<ParamError> for String {
+    fn from(e: ParamError) -> String {
+        e.0
+    }
+}
