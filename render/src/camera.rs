@@ -3,6 +3,7 @@
 //! Camera space: x right, y up, z toward the viewer (the camera looks along -z). Image pixels:
 //! x right, y down, origin at the top-left corner; pixel (i, j) covers [i, i+1) x [j, j+1), so
 //! its centre is at (i + 0.5, j + 0.5).
+use crate::error::SceneError;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -59,16 +60,16 @@ fn default_up() -> [f64; 3] {
 
 impl CameraSpec {
     /// The camera for an image of `width` x `height`; errors name the offending key.
-    pub fn to_camera(&self, width: u32, height: u32) -> Result<Camera, String> {
+    pub fn to_camera(&self, width: u32, height: u32) -> Result<Camera, SceneError> {
         let projection = match self.projection.as_str() {
             "orthographic" => {
                 let h = self
                     .ortho_scale
                     .ok_or("camera.ortho_scale is required for an orthographic camera")?;
                 if !(h.is_finite() && h > 0.0) {
-                    return Err(format!(
+                    return Err(SceneError(format!(
                         "camera.ortho_scale must be a positive number, got {h}"
-                    ));
+                    )));
                 }
                 if self.fov_deg.is_some() {
                     return Err(
@@ -83,9 +84,9 @@ impl CameraSpec {
                     .fov_deg
                     .ok_or("camera.fov_deg is required for a perspective camera")?;
                 if !(f.is_finite() && f > 0.0 && f < 180.0) {
-                    return Err(format!(
+                    return Err(SceneError(format!(
                         "camera.fov_deg must be in (0, 180) degrees, got {f}"
-                    ));
+                    )));
                 }
                 if self.ortho_scale.is_some() {
                     return Err(
@@ -98,9 +99,9 @@ impl CameraSpec {
                 }
             }
             other => {
-                return Err(format!(
+                return Err(SceneError(format!(
                 "camera.projection must be \"orthographic\" or \"perspective\", got \"{other}\""
-            ))
+            )))
             }
         };
         let v = |a: [f64; 3]| DVec3::from_array(a);
@@ -110,7 +111,7 @@ impl CameraSpec {
             ("up", self.up),
         ] {
             if !a.iter().all(|x| x.is_finite()) {
-                return Err(format!("camera.{k} must be finite, got {a:?}"));
+                return Err(SceneError(format!("camera.{k} must be finite, got {a:?}")));
             }
         }
         Camera::look_at(
@@ -133,11 +134,11 @@ impl Camera {
         projection: Projection,
         width: u32,
         height: u32,
-    ) -> Result<Camera, String> {
+    ) -> Result<Camera, SceneError> {
         if width == 0 || height == 0 {
-            return Err(format!(
+            return Err(SceneError(format!(
                 "image size must be positive, got {width} x {height}"
-            ));
+            )));
         }
         let unit = crate::light::unit_direction;
         let Some(back) = unit(position - target) else {
@@ -289,13 +290,22 @@ mod tests {
         assert!(s
             .to_camera(10, 10)
             .unwrap_err()
+            .message()
             .contains("camera.projection"));
         s.projection = "orthographic".into();
-        assert!(s.to_camera(10, 10).unwrap_err().contains("ortho_scale"));
+        assert!(s
+            .to_camera(10, 10)
+            .unwrap_err()
+            .message()
+            .contains("ortho_scale"));
         s.ortho_scale = Some(-1.0);
-        assert!(s.to_camera(10, 10).unwrap_err().contains("ortho_scale"));
+        assert!(s
+            .to_camera(10, 10)
+            .unwrap_err()
+            .message()
+            .contains("ortho_scale"));
         s.ortho_scale = Some(1.0);
         s.up = [0.0, 0.0, 1.0];
-        assert!(s.to_camera(10, 10).unwrap_err().contains("up"));
+        assert!(s.to_camera(10, 10).unwrap_err().message().contains("up"));
     }
 }

@@ -18,6 +18,7 @@ pub mod atomic_file;
 pub use accel as bvh;
 pub mod camera;
 pub mod density;
+pub mod error;
 pub mod image_io;
 pub mod integrator;
 pub mod light;

@@ -5,6 +5,7 @@
 //! L = E * S(wi, wo) * cos(theta_i) toward wo, where theta_i is the light's angle to the fibre's
 //! normal plane. The ambient term is a uniform environment of radiance L_env in every direction
 //! (what rays that escape the hair see).
+use crate::error::SceneError;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -28,12 +29,12 @@ pub struct LightSpec {
 
 impl LightSpec {
     /// Validated light; `key` names it in errors (e.g. "lights[0]").
-    pub fn to_light(&self, key: &str) -> Result<DirectionalLight, String> {
+    pub fn to_light(&self, key: &str) -> Result<DirectionalLight, SceneError> {
         let Some(direction) = unit_direction(DVec3::from_array(self.direction)) else {
-            return Err(format!(
+            return Err(SceneError(format!(
                 "{key}.direction must be a finite non-zero vector, got {:?}",
                 self.direction
-            ));
+            )));
         };
         check_rgb(&format!("{key}.irradiance"), self.irradiance)?;
         Ok(DirectionalLight {
@@ -62,11 +63,13 @@ pub fn unit_direction(v: DVec3) -> Option<DVec3> {
 }
 
 /// An RGB triple of finite, non-negative values (radiance, irradiance, colour).
-pub fn check_rgb(key: &str, v: [f64; 3]) -> Result<[f64; 3], String> {
+pub fn check_rgb(key: &str, v: [f64; 3]) -> Result<[f64; 3], SceneError> {
     if v.iter().all(|x| x.is_finite() && *x >= 0.0) {
         Ok(v)
     } else {
-        Err(format!("{key} must be three finite values >= 0, got {v:?}"))
+        Err(SceneError(format!(
+            "{key} must be three finite values >= 0, got {v:?}"
+        )))
     }
 }
 
@@ -89,13 +92,13 @@ mod tests {
         }
         .to_light("lights[1]")
         .unwrap_err();
-        assert!(e.contains("lights[1].direction"), "{e}");
+        assert!(e.message().contains("lights[1].direction"), "{e}");
         let e = LightSpec {
             direction: [0.0, 0.0, 1.0],
             irradiance: [1.0, -1.0, 0.0],
         }
         .to_light("lights[2]")
         .unwrap_err();
-        assert!(e.contains("lights[2].irradiance"), "{e}");
+        assert!(e.message().contains("lights[2].irradiance"), "{e}");
     }
 }

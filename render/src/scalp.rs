@@ -22,6 +22,7 @@
 //!
 //! `texture` is relative to the JSON file's folder (or, inside a scene, to the scene's).
 
+use crate::error::SceneError;
 use crate::strands::{GeometryError, HairModel};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
@@ -46,12 +47,14 @@ impl<'de> Deserialize<'de> for Colour {
     }
 }
 
-fn parse_colour(v: &serde_json::Value) -> Result<[u8; 3], String> {
+fn parse_colour(v: &serde_json::Value) -> Result<[u8; 3], SceneError> {
     match v {
         serde_json::Value::String(s) => {
             let h = s.strip_prefix('#').unwrap_or(s);
             if h.len() != 6 || !h.bytes().all(|c| c.is_ascii_hexdigit()) {
-                return Err(format!("colour {s:?} is not of the form \"#rrggbb\""));
+                return Err(SceneError(format!(
+                    "colour {s:?} is not of the form \"#rrggbb\""
+                )));
             }
             let byte = |i: usize| u8::from_str_radix(&h[i..i + 2], 16).map_err(|e| e.to_string());
             Ok([byte(0)?, byte(2)?, byte(4)?])
@@ -66,9 +69,9 @@ fn parse_colour(v: &serde_json::Value) -> Result<[u8; 3], String> {
             }
             Ok(out)
         }
-        other => Err(format!(
+        other => Err(SceneError(format!(
             "colour {other} must be \"#rrggbb\" or [r, g, b] with 0..=255"
-        )),
+        ))),
     }
 }
 

@@ -30,11 +30,7 @@ pub use crate::camera::MAX_PIXELS;
 /// default is 200 000).
 pub const MAX_GRID_VOXELS: u64 = 1 << 26;
 
-/// A scene error: the message names the file, key or value at fault. All are bad input (the
-/// CLI exits with code 2).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct SceneError(pub String);
+pub use crate::error::SceneError;
 
 fn err<T>(m: impl Into<String>) -> Result<T, SceneError> {
     Err(SceneError(m.into()))
@@ -287,7 +283,7 @@ impl SceneFile {
                 w as u64 * h as u64
             ));
         }
-        s.validate().map_err(SceneError)?;
+        s.validate()?;
         Ok((s, w, h))
     }
 
@@ -372,16 +368,15 @@ impl SceneFile {
     pub fn parts(&self, overrides: &Overrides) -> Result<SceneParts, SceneError> {
         let (settings, width, height) = self.settings(overrides)?;
         let sp = &self.spec;
-        let camera = sp.camera.to_camera(width, height).map_err(SceneError)?;
+        let camera = sp.camera.to_camera(width, height)?;
         let lights = sp
             .lights
             .iter()
             .enumerate()
             .map(|(i, l)| l.to_light(&format!("lights[{i}]")))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(SceneError)?;
-        let ambient = check_rgb("ambient", sp.ambient).map_err(SceneError)?;
-        let background = check_rgb("background", sp.background).map_err(SceneError)?;
+            .collect::<Result<Vec<_>, _>>()?;
+        let ambient = check_rgb("ambient", sp.ambient)?;
+        let background = check_rgb("background", sp.background)?;
         if sp.jitter_seed < 0 {
             return err(format!("jitter_seed must be >= 0, got {}", sp.jitter_seed));
         }

@@ -308,7 +308,7 @@ fn huge_light_direction_is_normalised() {
             let d = light.direction;
             assert!((d.length() - 1.0).abs() < 1e-12, "direction {d}");
         }
-        Err(e) => assert!(e.contains("lights[0].direction"), "{e}"),
+        Err(e) => assert!(e.message().contains("lights[0].direction"), "{e}"),
     }
 }
 
@@ -326,7 +326,7 @@ fn far_camera_messages_are_true() {
         fov_deg: None,
     };
     if let Err(e) = c.to_camera(8, 8) {
-        assert!(!e.contains("coincide"), "{e}");
+        assert!(!e.message().contains("coincide"), "{e}");
     }
     let c = melanin_render::camera::CameraSpec {
         position: [0.0, 0.0, 1.0],
@@ -334,7 +334,7 @@ fn far_camera_messages_are_true() {
         ..c
     };
     if let Err(e) = c.to_camera(8, 8) {
-        assert!(!e.contains("parallel"), "{e}");
+        assert!(!e.message().contains("parallel"), "{e}");
     }
 }
 

@@ -131,5 +131,5 @@ pub(super) fn render_scene(path: &Path) -> Result<(SceneFile, RenderOutput), Str
 
 pub(super) fn render_file(sf: &SceneFile) -> Result<RenderOutput, String> {
     let (scene, settings, _) = sf.build(&Overrides::default()).map_err(|e| e.to_string())?;
-    integrator::render(&scene, &settings, &|_, _| {})
+    Ok(integrator::render(&scene, &settings, &|_, _| {})?)
 }

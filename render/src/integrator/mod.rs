@@ -58,6 +58,7 @@
 use crate::bvh::{BundleSeeds, Bvh, CountRay, Hit};
 use crate::camera::Camera;
 use crate::density::{DensityGrids, FibreMoments, GridLayout};
+use crate::error::SceneError;
 use crate::fiber_model::FiberModel;
 use crate::image_io::Image;
 use crate::light::DirectionalLight;
@@ -95,14 +96,14 @@ pub fn render(
     scene: &RenderScene,
     settings: &RenderSettings,
     progress: &(dyn Fn(u64, u64) + Sync),
-) -> Result<RenderOutput, String> {
+) -> Result<RenderOutput, SceneError> {
     settings.validate()?;
     let (w, h) = (scene.camera.width, scene.camera.height);
     if w == 0 || h == 0 || w as u64 * h as u64 > crate::camera::MAX_PIXELS {
-        return Err(format!(
+        return Err(SceneError(format!(
             "camera of {w} x {h} pixels: must be at least 1 x 1 and at most {} pixels",
             crate::camera::MAX_PIXELS
-        ));
+        )));
     }
     let t0 = Instant::now();
     let prep = prepare(scene, settings, &mut |_| {});

@@ -2,6 +2,7 @@
 //! ([`RenderSettings`]), the scene as the integrators see it ([`RenderScene`]), the image with
 //! its AOVs and statistics ([`RenderOutput`]).
 use super::*;
+use crate::error::SceneError;
 
 /// Shading mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -15,15 +16,15 @@ pub enum Mode {
 }
 
 impl std::str::FromStr for Mode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Mode, String> {
+    type Err = SceneError;
+    fn from_str(s: &str) -> Result<Mode, SceneError> {
         match s {
             "dual" => Ok(Mode::Dual),
             "single" => Ok(Mode::Single),
             "path" => Ok(Mode::Path),
-            _ => Err(format!(
+            _ => Err(SceneError(format!(
                 "mode must be \"dual\", \"single\" or \"path\", got \"{s}\""
-            )),
+            ))),
         }
     }
 }
@@ -70,14 +71,14 @@ pub enum Shading {
 }
 
 impl std::str::FromStr for Shading {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Shading, String> {
+    type Err = SceneError;
+    fn from_str(s: &str) -> Result<Shading, SceneError> {
         match s {
             "per-sample" => Ok(Shading::PerSample),
             "per-fibre" => Ok(Shading::PerFibre),
             "per-fibre-ambient" => Ok(Shading::PerFibreAmbient),
             "per-fibre-counts" => Ok(Shading::PerFibreCounts),
-            _ => Err(format!("shading must be \"per-sample\", \"per-fibre\", \"per-fibre-ambient\" or \"per-fibre-counts\", got \"{s}\"")),
+            _ => Err(SceneError(format!("shading must be \"per-sample\", \"per-fibre\", \"per-fibre-ambient\" or \"per-fibre-counts\", got \"{s}\""))),
         }
     }
 }
@@ -210,7 +211,7 @@ impl Default for RenderSettings {
 }
 
 impl RenderSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SceneError> {
         if self.spp == 0 {
             return Err("render.spp must be at least 1".into());
         }
@@ -218,22 +219,22 @@ impl RenderSettings {
             return Err("render.max_bounces must be at least 1".into());
         }
         if self.ambient_directions == 0 || self.ambient_directions > 256 {
-            return Err(format!(
+            return Err(SceneError(format!(
                 "render.ambient_directions must be in 1..=256, got {}",
                 self.ambient_directions
-            ));
+            )));
         }
         if !(self.count_bound >= 0.0 && self.count_bound < 1.0) {
-            return Err(format!(
+            return Err(SceneError(format!(
                 "render.count_bound must be in [0, 1), got {}",
                 self.count_bound
-            ));
+            )));
         }
         if self.grid_voxels < 64 {
-            return Err(format!(
+            return Err(SceneError(format!(
                 "render.grid_voxels must be at least 64, got {}",
                 self.grid_voxels
-            ));
+            )));
         }
         Ok(())
     }

@@ -615,7 +615,7 @@ fn a_camera_beyond_the_pixel_limit_is_an_error_before_any_buffer() {
         .err()
         .expect("refused");
     assert!(
-        err.contains("65536 x 65536") && err.contains("at most"),
+        err.message().contains("65536 x 65536") && err.message().contains("at most"),
         "{err}"
     );
 }
@@ -1208,7 +1208,10 @@ fn shading_names_parse_and_bad_ones_are_refused() {
         assert_eq!(s.name().parse::<Shading>(), Ok(s));
     }
     let e = "per_pixel".parse::<Shading>().unwrap_err();
-    assert!(e.contains("per-sample") && e.contains("per_pixel"), "{e}");
+    assert!(
+        e.message().contains("per-sample") && e.message().contains("per_pixel"),
+        "{e}"
+    );
 }
 
 #[test]

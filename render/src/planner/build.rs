@@ -54,7 +54,7 @@ pub fn build_planned(
     opts: &PlanOptions,
     apply: bool,
 ) -> Result<BuiltPlanned, SceneError> {
-    opts.validate().map_err(SceneError)?;
+    opts.validate()?;
     let mut b = build_scene(sf, overrides, opts.cull, TableResolution::default())?;
     let mut plan = plan_terms(&b.scene, &b.settings, opts);
     plan.culling = b.culling.take();

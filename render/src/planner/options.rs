@@ -1,5 +1,6 @@
 //! The planner's options: the relative radiance bound, the probe's size and the frustum
 //! culling mode, with their defaults.
+use crate::error::SceneError;
 /// Default bound: the skipped parts change the hair's mean radiance by at most 1% per channel.
 pub const DEFAULT_BOUND: f64 = 0.01;
 /// At the 95th percentile of probe hits a skipped part may reach this many times the bound of
@@ -33,15 +34,18 @@ impl Default for PlanOptions {
 }
 
 impl PlanOptions {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SceneError> {
         if !(self.bound.is_finite() && (0.0..1.0).contains(&self.bound)) {
-            return Err(format!("plan bound must be in [0, 1), got {}", self.bound));
+            return Err(SceneError(format!(
+                "plan bound must be in [0, 1), got {}",
+                self.bound
+            )));
         }
         if !(4..=1024).contains(&self.probe) {
-            return Err(format!(
+            return Err(SceneError(format!(
                 "plan probe must be in 4..=1024 rays per axis, got {}",
                 self.probe
-            ));
+            )));
         }
         Ok(())
     }

@@ -1,5 +1,6 @@
 //! An exact split of a `dual`-mode render into the lights' contribution and its direct R, TT
 //! and TRT lobes per pixel ([`LightSplit`]), at the integrator's own samples.
+use crate::error::SceneError;
 use crate::fiber_model::FiberModel;
 use crate::integrator::{FibreCount, Mode, RenderScene, RenderSettings};
 use crate::marschner::FiberAngles;
@@ -19,7 +20,10 @@ pub struct LightSplit {
 }
 
 /// See [`LightSplit`].
-pub fn split_light(scene: &RenderScene, settings: &RenderSettings) -> Result<LightSplit, String> {
+pub fn split_light(
+    scene: &RenderScene,
+    settings: &RenderSettings,
+) -> Result<LightSplit, SceneError> {
     use crate::integrator::{group_hits, trace_pixel, PixelSamples, Shading};
     use rayon::prelude::*;
     if settings.mode != Mode::Dual || settings.fibre_count != FibreCount::Rays {
