@@ -90,48 +90,32 @@ fn main() {
             );
         }
         let grid = melanin_fitting::surrogate::SigmaGrid::new(cfg.sigma_nodes);
+        // The physics averaged over the tilt quadrature at sigma_a `s`: one channel through
+        // `shade` or, with `three`, the red of `shade3`.
+        let physics_at = |s: f64, three: bool| {
+            tilts
+                .iter()
+                .map(|&(tau, w)| {
+                    let u = melanin_fitting::surrogate::tangent(alpha, tau);
+                    let (wi, wo) = (state.light_dir, glam::DVec3::Z);
+                    w * if three {
+                        inputs.physics.shade3(wi, wo, u, [s; 3], 0.0)[0]
+                    } else {
+                        inputs.physics.shade(wi, wo, u, s, 0.0)
+                    }
+                })
+                .sum::<f64>()
+        };
         for i in 0..12 {
             let sg = grid.sigma(i);
-            let tab = state.tables.light[b as usize].as_ref().unwrap()[0].eval(sg);
-            let mid = state.tables.light[b as usize].as_ref().unwrap()[0]
-                .eval((grid.sigma(i) + grid.sigma(i + 1)) / 2.0);
-            let one = tilts
-                .iter()
-                .map(|&(tau, w)| {
-                    w * inputs.physics.shade(
-                        state.light_dir,
-                        glam::DVec3::Z,
-                        melanin_fitting::surrogate::tangent(alpha, tau),
-                        sg,
-                        0.0,
-                    )
-                })
-                .sum::<f64>();
-            let three = tilts
-                .iter()
-                .map(|&(tau, w)| {
-                    w * inputs.physics.shade3(
-                        state.light_dir,
-                        glam::DVec3::Z,
-                        melanin_fitting::surrogate::tangent(alpha, tau),
-                        [sg; 3],
-                        0.0,
-                    )[0]
-                })
-                .sum::<f64>();
             let sm = (grid.sigma(i) + grid.sigma(i + 1)) / 2.0;
-            let one_mid = tilts
-                .iter()
-                .map(|&(tau, w)| {
-                    w * inputs.physics.shade(
-                        state.light_dir,
-                        glam::DVec3::Z,
-                        melanin_fitting::surrogate::tangent(alpha, tau),
-                        sm,
-                        0.0,
-                    )
-                })
-                .sum::<f64>();
+            let table = &state.tables.light[b as usize].as_ref().unwrap()[0];
+            let (tab, mid) = (table.eval(sg), table.eval(sm));
+            let (one, three, one_mid) = (
+                physics_at(sg, false),
+                physics_at(sg, true),
+                physics_at(sm, false),
+            );
             eprintln!("node {i} sigma {sg:.4}: table {tab:.5} shade {one:.5} shade3 {three:.5}; mid {sm:.4}: table {mid:.5} shade {one_mid:.5}");
         }
         eprintln!(

@@ -27,6 +27,7 @@ use glam::DVec3;
 use melanin_fitting::surrogate::depth_weights;
 use melanin_physics::chiang::offset_from_normal;
 use melanin_physics::fiber_model::{FiberModel, ScatterPoint};
+use melanin_physics::sampling::Rng;
 use melanin_render::scene::{Overrides, SceneFile};
 
 fn main() {
@@ -172,53 +173,38 @@ fn main() {
             f3(md[2]),
             f3(md[3])
         );
-        // The direct term with each hit's h replaced by the mirror -h (same distribution if
-        // the histogram is symmetric) and by a uniform spread (far field).
-        let mut rnd = [0.0f64; 3];
-        let mut k = 0u64;
-        for &(u, sigma, h, _) in &hits {
-            k = k
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let hr = ((k >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
-            let v = model.eval_at(
-                wi,
-                &ScatterPoint {
-                    tangent: u,
-                    wo,
-                    h: h.map(|_| hr),
-                    sigma_a: sigma,
-                    weight: [1.0; 3],
-                },
-            );
-            let cos_i = (1.0 - wi.dot(u).powi(2)).max(0.0).sqrt();
-            for c in 0..3 {
-                rnd[c] += v[c] * cos_i / total;
+        // The direct term with each hit's h replaced by a uniform random offset, and by another
+        // hit's h (the same distribution, decorrelated from this hit's own shadowing).
+        // The direct S cos over the hits with hit i's offset replaced by h_of(i) (None: far
+        // field).
+        let direct_with = |h_of: &mut dyn FnMut(usize) -> Option<f64>| {
+            let mut m = [0.0f64; 3];
+            for (i, &(u, sigma, _, _)) in hits.iter().enumerate() {
+                let v = model.eval_at(
+                    wi,
+                    &ScatterPoint {
+                        tangent: u,
+                        wo,
+                        h: h_of(i),
+                        sigma_a: sigma,
+                        weight: [1.0; 3],
+                    },
+                );
+                let cos_i = (1.0 - wi.dot(u).powi(2)).max(0.0).sqrt();
+                for c in 0..3 {
+                    m[c] += v[c] * cos_i / total;
+                }
             }
-        }
+            m
+        };
+        let mut rng = Rng::new(1, 0);
+        let rnd = direct_with(&mut |i| hits[i].2.map(|_| 2.0 * rng.uniform() - 1.0));
         eprintln!(
             "band {b}: direct S cos at a uniform random h per hit {}",
             f3(rnd)
         );
-        let mut sh = [0.0f64; 3];
         let half = hits.len() / 2;
-        for (i, &(u, sigma, _, _)) in hits.iter().enumerate() {
-            let h = hits[(i + half) % hits.len()].2;
-            let v = model.eval_at(
-                wi,
-                &ScatterPoint {
-                    tangent: u,
-                    wo,
-                    h,
-                    sigma_a: sigma,
-                    weight: [1.0; 3],
-                },
-            );
-            let cos_i = (1.0 - wi.dot(u).powi(2)).max(0.0).sqrt();
-            for c in 0..3 {
-                sh[c] += v[c] * cos_i / total;
-            }
-        }
+        let sh = direct_with(&mut |i| hits[(i + half) % hits.len()].2);
         eprintln!(
             "band {b}: direct S cos with the h of another hit {}",
             f3(sh)

@@ -66,6 +66,28 @@ impl RenderPhysics {
     fn direct_model(&self) -> &Fiber {
         self.visible.as_ref().unwrap_or(&self.dual.model)
     }
+
+    /// The direct single scattering S per channel (1/sr) averaged with the visible offsets'
+    /// density, where there is a visible-offset model and a direct share: the direct share
+    /// max(0, 1 - n) is 0 from one fibre on, with no single term to shade. None otherwise
+    /// (`dual` then shades its own far-field S).
+    fn visible_single(
+        &self,
+        wi: DVec3,
+        wo: DVec3,
+        tangent: DVec3,
+        sigma_a: [f64; 3],
+        n_fibres: f64,
+    ) -> Option<[f64; 3]> {
+        match &self.visible {
+            Some(v) if n_fibres.is_nan() || n_fibres < 1.0 => {
+                let a = FiberAngles::from_directions(wi, wo, tangent);
+                let l = v.lobes_rgb_masked(&a, sigma_a, self.dual.direct_lobes);
+                Some([0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c]))
+            }
+            _ => None,
+        }
+    }
 }
 
 impl PixelPhysics for RenderPhysics {
@@ -80,16 +102,11 @@ impl PixelPhysics for RenderPhysics {
         sigma_a: [f64; 3],
         n_fibres: f64,
     ) -> [f64; 3] {
-        match &self.visible {
-            // The direct share max(0, 1 - n) is 0 from one fibre on: no single term to shade.
-            Some(v) if n_fibres.is_nan() || n_fibres < 1.0 => {
-                let a = FiberAngles::from_directions(wi, wo, tangent);
-                let l = v.lobes_rgb_masked(&a, sigma_a, self.dual.direct_lobes);
-                let single = [0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c]);
-                self.dual
-                    .shade_rgb_with_single(wi, wo, tangent, sigma_a, n_fibres, single)
-            }
-            _ => self.dual.shade_rgb(wi, wo, tangent, sigma_a, n_fibres),
+        match self.visible_single(wi, wo, tangent, sigma_a, n_fibres) {
+            Some(single) => self
+                .dual
+                .shade_rgb_with_single(wi, wo, tangent, sigma_a, n_fibres, single),
+            None => self.dual.shade_rgb(wi, wo, tangent, sigma_a, n_fibres),
         }
     }
     fn shade3_environment(
@@ -101,14 +118,7 @@ impl PixelPhysics for RenderPhysics {
         n_fibres: f64,
         back_share: f64,
     ) -> [f64; 3] {
-        let single = match &self.visible {
-            Some(v) if n_fibres.is_nan() || n_fibres < 1.0 => {
-                let a = FiberAngles::from_directions(wi, wo, tangent);
-                let l = v.lobes_rgb_masked(&a, sigma_a, self.dual.direct_lobes);
-                Some([0, 1, 2].map(|c| l[0][c] + l[1][c] + l[2][c]))
-            }
-            _ => None,
-        };
+        let single = self.visible_single(wi, wo, tangent, sigma_a, n_fibres);
         self.dual
             .shade_rgb_environment(wi, wo, tangent, sigma_a, n_fibres, single, back_share)
     }

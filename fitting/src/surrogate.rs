@@ -83,7 +83,7 @@ pub const SIGMA_MAX: f64 = 80.0;
 /// steeply near sigma_a = 0 (its long multiple-scattering paths: a factor 2.4 between sigma_a
 /// 0 and 0.1 for a blonde swatch); with 48 nodes and s0 = 0.05 the tables follow it and the
 /// darker hair's slow fall alike to about 1e-3 at the midpoints between nodes
-/// (`eval/examples/pixel_model_at_truth.rs`), where s0 = 1 erred by 15 % at sigma_a 0.05.
+/// (`eval/examples/pixel_model_at_truth.rs`), where s0 = 1 errs by 15 % at sigma_a 0.05.
 pub const SIGMA_SCALE: f64 = 0.05;
 
 /// A uniform grid in x = ln(1 + sigma_a / [`SIGMA_SCALE`]) on [0, x(SIGMA_MAX)]: the response

@@ -11,7 +11,7 @@
 //! A_b lowers it (at the worst direction found, rho_e 0 -> 0.03: A_b 0.43 -> 0.30, the
 //! backscatter term 0.078 -> 0.092). The test bounds that known limit so that it cannot grow
 //! unnoticed. Taking the lobe's shift and spread from the non-absorbing fibre (its energy from
-//! the absorbing one) makes both models monotone to 6e-5, but renders Cycles' light blonde 12 %
+//! the absorbing one) makes both models monotone, but renders Cycles' light blonde markedly
 //! darker in `dual` (the lobe's shape matters where A_b is large), so the model keeps Zinke's
 //! per-absorption shape.
 use glam::DVec3;

@@ -381,7 +381,7 @@ fn environment_only(rho_e: f64, rho_p: f64, background: f64, mode: &str, spp: u3
 /// Dual scattering's environment term against the path tracer. Hair of no absorption in a
 /// white furnace (environment and background alike) must keep about the environment's
 /// radiance: Zinke's series is not energy-conserving, and this swatch gives 0.81 (the path
-/// tracer: exactly 1; 1.45 when an environment's local backscatter took the light's full d_b).
+/// tracer: exactly 1).
 /// Light blonde under the environment alone, where the local backscatter is half the light:
 /// 1.11 / 1.07 / 1.01 of the path tracer on this thin swatch (on the thick 2000-strand swatch
 /// of the regression suite 1.02 / 0.99 / 0.98).

@@ -24,9 +24,9 @@ pub const DENSITY_BACK: f64 = 1.5;
 /// calibrated under key lights 30-35 deg off the normal (cosine 0.81-0.86), and over a
 /// hemisphere of environment the mean cosine is 1/2, so the environment's share is about
 /// 0.5 / 0.84 = 0.6 of d_b. Zinke's f_back does not depend on the azimuth, so without it an
-/// environment's grazing directions return as much as its frontal ones: hair of no absorption
-/// under a uniform environment rendered 1.45 times the environment's radiance. With it (and
-/// the renderer's weight for the hair beyond the point), 0.79, and light blonde under an
-/// environment alone is within 3 % of the path tracer in every channel on a thick swatch
-/// (docs/reference.md, Renderer, "Ambient").
+/// environment's grazing directions return as much as its frontal ones, and hair of no
+/// absorption under a uniform environment renders well above the environment's radiance. With
+/// it (and the renderer's weight for the hair beyond the point) such hair keeps 0.79 of it, and
+/// light blonde under an environment alone is within 3 % of the path tracer in every channel
+/// on a thick swatch (docs/reference.md, Renderer, "Ambient").
 pub const ENVIRONMENT_BACK_SHARE: f64 = 0.6;

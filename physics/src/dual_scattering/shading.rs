@@ -110,15 +110,25 @@ impl DualScattering {
         n_fibres: f64,
     ) -> [f64; 3] {
         let a = FiberAngles::from_directions(wi, wo, tangent);
-        // The direct single scattering shares its root solving across the channels.
-        let direct = if n_fibres.is_nan() || n_fibres < 1.0 {
-            Some(self.model.lobes_rgb_masked(&a, sigma_a, self.direct_lobes))
-        } else {
-            None
-        };
+        let direct = self.direct_single_rgb(&a, sigma_a, n_fibres);
         [0, 1, 2].map(|c| {
-            let fs = direct.map(|d| d[0][c] + d[1][c] + d[2][c]);
-            self.terms_with(&a, sigma_a[c], n_fibres, fs, false).total()
+            self.terms_with(&a, sigma_a[c], n_fibres, direct.map(|d| d[c]), false)
+                .total()
+        })
+    }
+
+    /// The far-field single scattering S of the direct lobes per channel (1/sr), where the
+    /// light has a direct share (n < 1, or NaN); None from one fibre on. The three channels
+    /// share the model's root solving.
+    fn direct_single_rgb(
+        &self,
+        a: &FiberAngles,
+        sigma_a: [f64; 3],
+        n_fibres: f64,
+    ) -> Option<[f64; 3]> {
+        (n_fibres.is_nan() || n_fibres < 1.0).then(|| {
+            let d = self.model.lobes_rgb_masked(a, sigma_a, self.direct_lobes);
+            [0, 1, 2].map(|c| d[0][c] + d[1][c] + d[2][c])
         })
     }
 
@@ -159,12 +169,7 @@ impl DualScattering {
         back_share: f64,
     ) -> [f64; 3] {
         let a = FiberAngles::from_directions(wi, wo, tangent);
-        let single = single.or_else(|| {
-            (n_fibres.is_nan() || n_fibres < 1.0).then(|| {
-                let d = self.model.lobes_rgb_masked(&a, sigma_a, self.direct_lobes);
-                [0, 1, 2].map(|c| d[0][c] + d[1][c] + d[2][c])
-            })
-        });
+        let single = single.or_else(|| self.direct_single_rgb(&a, sigma_a, n_fibres));
         [0, 1, 2].map(|c| {
             self.terms_with(&a, sigma_a[c], n_fibres, single.map(|s| s[c]), false)
                 .total_with_back_share(back_share)
