@@ -15,6 +15,18 @@ pub const DENSITY_FORWARD: f64 = 0.7;
 /// against path").
 pub const DENSITY_BACK: f64 = 1.5;
 
+/// The weight, as a share of d_b, of the surface pair: the two-interaction path of light
+/// reflected at the surface of one fibre and then at x's ([`super::ShadingTerms::surface_pair`]).
+///
+/// Zinke's A_b series starts with three interactions (in through a fibre, back from one behind,
+/// out through a fibre), so dark hair, whose multiple scattering is almost all that colourless
+/// pair of surface reflections, rendered 5-7 % darker than the path tracer in every channel,
+/// and so did every colour channel absorbed beyond sigma_a ~ 0.5 (the blue of dark blonde).
+/// Calibrated against the path tracer on the Cycles swatch: with d_b = 1.5 and this share
+/// (weight 0.8) dark and medium brown come within 2 % of `path` and light blonde stays within
+/// 1.5 % (`cargo run --release -p melanin-eval --example dual_by_absorption`).
+pub const SURFACE_PAIR_SHARE: f64 = 0.8 / DENSITY_BACK;
+
 /// The share of d_b that weighs the local backscatter of environment light: the local
 /// backscatter of a light is d_b f_back for each direction, and an environment is a light from
 /// every direction at once.

@@ -104,7 +104,12 @@
 //! L/E = [ D (f_s + d_b f_back)  +  (T_f - D) d_f (f_s^scatter + d_b f_back^scatter) ] cos(theta_i)
 //! ```
 //!
-//! the paper's pseudo-code with its directFraction = D. The cos(theta_i) belongs to both parts:
+//! the paper's pseudo-code with its directFraction = D, plus the surface pair
+//! `d_b s_p f_pair` beside each `d_b f_back` ([`ShadingTerms::surface_pair`],
+//! [`SURFACE_PAIR_SHARE`] = s_p): f_back's lobe and formula at sigma_a -> infinity, where only
+//! the surface reflection R is left, with the energy a_b a_f of that limit, the two-interaction
+//! path that A_b's series (three interactions and more) lacks. It does not depend on sigma_a,
+//! so it keeps the radiance monotone in melanin. The cos(theta_i) belongs to both parts:
 //! the scattered light arrives around the light's direction, and a fibre intercepts light from
 //! inclination theta in proportion to cos(theta). All averages are looked up at the light's
 //! inclination theta_i.
@@ -142,7 +147,7 @@ mod shading;
 mod table;
 
 pub use averages::{f_back, forward, longitudinal_density, Averages, Backscatter, Forward};
-pub use density::{DENSITY_BACK, DENSITY_FORWARD, ENVIRONMENT_BACK_SHARE};
+pub use density::{DENSITY_BACK, DENSITY_FORWARD, ENVIRONMENT_BACK_SHARE, SURFACE_PAIR_SHARE};
 pub use quadrature::{averages_by_quadrature, Quadrature, TableResolution};
 pub use shading::{DualScattering, ShadingTerms};
 pub use table::DualScatteringTable;

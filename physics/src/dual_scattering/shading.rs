@@ -1,14 +1,14 @@
 //! Shading with dual scattering: the direct and scattered terms of the radiance for n fibres
 //! crossed toward the light.
 use super::{f_back, forward, DualScatteringTable, Forward, TableResolution};
-use super::{DENSITY_BACK, DENSITY_FORWARD};
+use super::{DENSITY_BACK, DENSITY_FORWARD, SURFACE_PAIR_SHARE};
 use crate::angles::FiberAngles;
 use crate::fiber::Fiber;
 use crate::fiber_model::FiberModel;
 use glam::DVec3;
 use std::f64::consts::FRAC_PI_2;
 
-/// The four parts of the dual-scattering radiance for one channel (module doc, "Shading"),
+/// The five parts of the dual-scattering radiance for one channel (module doc, "Shading"),
 /// each already weighted, so that [`ShadingTerms::total`] is their sum. Units: outgoing
 /// radiance per unit light irradiance (1/sr, cos(theta_i) included).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,6 +22,12 @@ pub struct ShadingTerms {
     pub scattered_forward: f64,
     /// (T_f - D) d_f d_b f_back^scatter cos(theta_i): local backscatter of that light.
     pub scattered_back: f64,
+    /// [D + (T_f - D) d_f] d_b s_p f_pair cos(theta_i): the surface pair, light reflected at
+    /// the surface of a fibre and then at x's (module doc, "Shading"; s_p =
+    /// [`SURFACE_PAIR_SHARE`]). The light's term only: an environment's shading leaves it out
+    /// ([`ShadingTerms::total_with_back_share`]), its backscatter share being calibrated
+    /// without it.
+    pub surface_pair: f64,
     /// D, the share of the light that crosses no fibre.
     pub direct_fraction: f64,
     /// T_f, the expected forward transmittance toward the light.
@@ -31,13 +37,17 @@ pub struct ShadingTerms {
 }
 
 impl ShadingTerms {
-    /// The outgoing radiance per unit light irradiance: the sum of the four parts.
+    /// The outgoing radiance per unit light irradiance: the sum of the five parts.
     pub fn total(&self) -> f64 {
-        self.direct_single + self.direct_back + self.scattered_forward + self.scattered_back
+        self.direct_single
+            + self.direct_back
+            + self.scattered_forward
+            + self.scattered_back
+            + self.surface_pair
     }
 
-    /// [`ShadingTerms::total`] with the two local-backscatter parts scaled by `back_share`:
-    /// one direction of an environment, whose backscatter is weighed by
+    /// [`ShadingTerms::total`] with the two local-backscatter parts scaled by `back_share` and
+    /// without the surface pair: one direction of an environment, whose backscatter is weighed by
     /// [`super::ENVIRONMENT_BACK_SHARE`] (times the probability of hair beyond the point).
     pub fn total_with_back_share(&self, back_share: f64) -> f64 {
         self.direct_single
@@ -176,7 +186,7 @@ impl DualScattering {
         })
     }
 
-    /// The four parts of [`DualScattering::shade`] (and D, T_f, sigma_f^2) for the tests, the
+    /// The five parts of [`DualScattering::shade`] (and D, T_f, sigma_f^2) for the tests, the
     /// planner and the fitter; `total()` equals `shade`.
     pub fn terms(&self, a: &FiberAngles, sigma_a: f64, n_fibres: f64) -> ShadingTerms {
         self.terms_with(a, sigma_a, n_fibres, None, true)
@@ -286,6 +296,7 @@ impl DualScattering {
             direct_back: 0.0,
             scattered_forward: 0.0,
             scattered_back: 0.0,
+            surface_pair: 0.0,
             direct_fraction: fw.direct_fraction,
             transmittance: fw.transmittance,
             sigma_f_sq: fw.sigma_f_sq,
@@ -304,7 +315,24 @@ impl DualScattering {
                 w * self.single_scatter_spread(&angles, sigma_a, fw.sigma_f_sq) * cos_i;
             t.scattered_back = w * self.d_b * f_back(&b, ti, tr, fw.sigma_f_sq) * cos_i;
         }
+        let pair_weight = (fw.direct_fraction + w) * self.d_b * SURFACE_PAIR_SHARE;
+        if all || pair_weight > 0.0 {
+            t.surface_pair = pair_weight * self.surface_pair_lobe(ti, tr) * cos_i;
+        }
         t
+    }
+}
+
+impl DualScattering {
+    /// f_pair (1/sr): [`f_back`] of the sigma_a -> infinity limit (the table's last column,
+    /// where only the surface reflection R is left) with the energy a_b a_f of that limit, at
+    /// light inclination `theta_i` and view inclination `theta_r` (clamped). Independent of
+    /// sigma_a and of phi.
+    pub fn surface_pair_lobe(&self, theta_i: f64, theta_r: f64) -> f64 {
+        let av = self.table.averages(theta_i, f64::INFINITY);
+        let mut b = av.backscatter(self.d_b);
+        b.a_b = av.a_b * av.a_f;
+        f_back(&b, theta_i, theta_r, 0.0)
     }
 }
 

@@ -58,7 +58,7 @@ pub fn probe_parts(scene: &RenderScene, probe: usize) -> Vec<HitParts> {
                     hp.direct_tt[c] += e * t.direct_fraction * lobes[1][c] * cos_i;
                     hp.direct_trt[c] += e * t.direct_fraction * lobes[2][c] * cos_i;
                     hp.global[c] += e * (t.scattered_forward + t.scattered_back);
-                    hp.backscatter[c] += e * (t.direct_back + t.scattered_back);
+                    hp.backscatter[c] += e * (t.direct_back + t.scattered_back + t.surface_pair);
                 }
             }
             let theta_o = wo.dot(u).clamp(-1.0, 1.0).asin();
