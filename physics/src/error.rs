@@ -1,4 +1,4 @@
-//! The error of the physics layer's constructors and parsers.
+//! The errors of the physics layer's constructors and parsers.
 use thiserror::Error;
 
 /// A fibre model's or a table's parameter out of its range, or a malformed `fiber` object: the
@@ -20,3 +20,10 @@ impl From<ParamError> for String {
         e.0
     }
 }
+
+/// A fit result (`melanin-fit/1`, [`crate::fit_file`]) that is not valid JSON, carries another
+/// schema tag, or has a malformed or out-of-range melanin curve: the message names the key path
+/// (`regions.front.eumelanin.t[2] ...`), without the file, which the caller adds.
+#[derive(Clone, Debug, PartialEq, Eq, Error)]
+#[error("{0}")]
+pub struct FitFileError(pub String);

@@ -4,9 +4,12 @@
 //!   inverses and conversions (pbrt, Blender Cycles, Chiang 2016).
 //! * [`angles`]: the angles of a light/view pair about a fibre, the lobe slots, Fresnel.
 //! * [`fiber_model`]: the interface every fibre scattering model implements.
-//! * [`error`]: [`error::ParamError`], the error of the constructors and parsers.
+//! * [`error`]: [`error::ParamError`], the error of the constructors and parsers, and
+//!   [`error::FitFileError`], that of fit results.
 //! * [`fiber`]: the closed set of fibre models ([`fiber::Fiber`]) behind the interface.
 //! * [`fiber_config`]: the `"fiber"` JSON object of scenes and specs: which model, its parameters.
+//! * [`fit_file`]: the melanin curves of a fit result (`melanin-fit/1`), written by the fitter and
+//!   read by the renderer and the exports.
 //! * [`chiang`]: Chiang et al. 2016's energy-conserving fibre (R, TT, TRT, residual).
 //! * [`marschner`]: single scattering in one fibre (R, TT, TRT and the residual p >= 3).
 //! * [`dual_scattering`]: Zinke et al. 2008 multiple scattering in a volume of fibres.
@@ -25,6 +28,7 @@ pub mod error;
 pub mod fiber;
 pub mod fiber_config;
 pub mod fiber_model;
+pub mod fit_file;
 pub mod marschner;
 pub mod monotone;
 pub mod sampling;
