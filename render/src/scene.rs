@@ -19,6 +19,7 @@ use crate::strand_melanin::{Curve, RegionMelanin, StrandMelanin};
 use crate::strands::{HairModel, Transform, UvProjection};
 use crate::tfx::{self, TfxOptions};
 use melanin_physics::fiber_config::FiberConfig;
+use melanin_physics::fit_file::{CurveKind, FitCurves, MelaninCurve};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -575,7 +576,8 @@ impl StrandAbsorption for StrandMelanin {
     }
 }
 
-/// Melanin curves read from a `melanin-fit/1` result: (region name, eumelanin, pheomelanin).
+/// Melanin curves read from a `melanin-fit/1` result: (region name, eumelanin, pheomelanin),
+/// sorted by region name.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitMelanin {
     pub regions: Vec<(String, Curve, Curve)>,
@@ -590,73 +592,27 @@ impl FitMelanin {
         FitMelanin::parse(&text, path)
     }
 
+    /// Parses a fit result with [`FitCurves::parse`] (its checks and messages, prefixed with
+    /// `path`) and turns its curves into scene curves ([`FitMelanin::from_curves`]).
     pub fn parse(text: &str, path: &Path) -> Result<FitMelanin, SceneError> {
-        let at = |m: String| SceneError(format!("{}: {m}", path.display()));
-        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| at(e.to_string()))?;
-        match v.get("schema").and_then(|s| s.as_str()) {
-            Some("melanin-fit/1") => {}
-            Some(other) => {
-                return Err(at(format!(
-                    "schema is \"{other}\", expected \"melanin-fit/1\""
-                )))
-            }
-            None => {
-                return Err(at(
-                    "no \"schema\": \"melanin-fit/1\" key: not a melanin fit result".into(),
-                ))
-            }
+        let doc =
+            FitCurves::parse(text).map_err(|e| SceneError(format!("{}: {e}", path.display())))?;
+        Ok(FitMelanin::from_curves(&doc))
+    }
+
+    /// The scene curves of a fit's melanin (as [`FitCurves::parse`] checked them): one knot a
+    /// [`Curve::Constant`], more a [`Curve::Linear`] through them ([`CurveKind`]).
+    pub fn from_curves(doc: &FitCurves) -> FitMelanin {
+        let curve = |c: &MelaninCurve| match (c.kind(), c.value.first()) {
+            (CurveKind::Constant, Some(&v)) => Curve::Constant(v),
+            _ => Curve::Linear(c.knots().collect()),
+        };
+        FitMelanin {
+            regions: doc
+                .regions
+                .iter()
+                .map(|(name, r)| (name.clone(), curve(&r.eumelanin), curve(&r.pheomelanin)))
+                .collect(),
         }
-        let regions = v
-            .get("regions")
-            .and_then(|r| r.as_object())
-            .ok_or_else(|| at("\"regions\" must be an object keyed by region name".into()))?;
-        let mut out = Vec::new();
-        for (name, r) in regions {
-            let curve = |key: &str| -> Result<Curve, SceneError> {
-                let c = r
-                    .get(key)
-                    .ok_or_else(|| at(format!("regions.{name}.{key} is missing")))?;
-                let arr = |k: &str| -> Result<Vec<f64>, SceneError> {
-                    c.get(k)
-                        .and_then(|a| a.as_array())
-                        .ok_or_else(|| {
-                            at(format!(
-                                "regions.{name}.{key}.{k} must be an array of numbers"
-                            ))
-                        })?
-                        .iter()
-                        .enumerate()
-                        .map(|(i, x)| {
-                            x.as_f64().ok_or_else(|| {
-                                // JSON has no NaN or infinity: encoders write them as null.
-                                let hint = if x.is_null() {
-                                    " (null: a NaN or an infinity is written as null)"
-                                } else {
-                                    ""
-                                };
-                                at(format!(
-                                    "regions.{name}.{key}.{k}[{i}] must be a number, got {x}{hint}"
-                                ))
-                            })
-                        })
-                        .collect()
-                };
-                let (t, val) = (arr("t")?, arr("value")?);
-                if t.is_empty() || t.len() != val.len() {
-                    return Err(at(format!("regions.{name}.{key}: t and value must be non-empty and of equal length ({} vs {})", t.len(), val.len())));
-                }
-                let curve = if t.len() == 1 {
-                    Curve::Constant(val[0])
-                } else {
-                    Curve::Linear(t.into_iter().zip(val).collect())
-                };
-                curve
-                    .validate(&format!("regions.{name}.{key}"))
-                    .map_err(|e| at(e.to_string()))?;
-                Ok(curve)
-            };
-            out.push((name.clone(), curve("eumelanin")?, curve("pheomelanin")?));
-        }
-        Ok(FitMelanin { regions: out })
     }
 }
