@@ -17,6 +17,7 @@ use crate::absorption::sigma_a_rho;
 use crate::generate::splitmix64;
 use crate::scalp::ScalpMap;
 use crate::strands::{GeometryError, HairModel};
+use melanin_physics::fit_file::{check_knots, check_rho};
 use serde::{Deserialize, Serialize};
 
 /// How knots are joined.
@@ -43,40 +44,14 @@ pub enum Curve {
 
 impl Curve {
     /// Err (naming `name`) unless the value or every knot value is finite in [0, 1] and knot
-    /// t values are finite, in [0, 1] and strictly increasing, with at least one knot.
+    /// t values are finite, in [0, 1] and strictly increasing, with at least one knot: the
+    /// rules of fit results' curves ([`melanin_physics::fit_file::check_knots`]).
     pub fn validate(&self, name: &str) -> Result<(), GeometryError> {
-        let check_value = |what: String, v: f64| {
-            if v.is_finite() && (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(GeometryError::Invalid(format!(
-                    "{what} must be in [0, 1], got {v}"
-                )))
-            }
-        };
         match self {
-            Curve::Constant(v) => check_value(name.to_string(), *v),
-            Curve::Linear(k) | Curve::MonotoneCubic(k) => {
-                if k.is_empty() {
-                    return Err(GeometryError::Invalid(format!("{name}.knots is empty")));
-                }
-                for (i, &(t, v)) in k.iter().enumerate() {
-                    if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
-                        return Err(GeometryError::Invalid(format!(
-                            "{name}.knots[{i}]: t must be in [0, 1], got {t}"
-                        )));
-                    }
-                    if i > 0 && t <= k[i - 1].0 {
-                        return Err(GeometryError::Invalid(format!(
-                            "{name}.knots[{i}]: t = {t} does not increase (previous {})",
-                            k[i - 1].0
-                        )));
-                    }
-                    check_value(format!("{name}.knots[{i}] value"), v)?;
-                }
-                Ok(())
-            }
+            Curve::Constant(v) => check_rho(name, *v),
+            Curve::Linear(k) | Curve::MonotoneCubic(k) => check_knots(name, k.iter().copied()),
         }
+        .map_err(GeometryError::Invalid)
     }
 
     /// The value at t (clamped to [0, 1]; NaN is taken as 0).
