@@ -42,20 +42,17 @@
 //! ```
 //!
 //! `fiber` is optional for readers: results written before it was added lack it.
+//!
+//! The schema tag and the melanin curves (`regions.NAME.eumelanin` / `pheomelanin`) are
+//! [`melanin_physics::fit_file`]'s types, the ones the renderer and the exports read back.
 use crate::compare::Quality;
 use crate::fit::FitState;
 use melanin_physics::absorption::{sigma_a_rho, to_blender, to_pbrt, Melanin};
+use melanin_physics::fit_file::{MelaninCurve, RegionCurves, Schema};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-pub const SCHEMA: &str = "melanin-fit/1";
-
-#[derive(Serialize)]
-pub struct Curve {
-    pub t: Vec<f64>,
-    pub value: Vec<f64>,
-    pub std: Vec<f64>,
-}
+pub use melanin_physics::fit_file::SCHEMA;
 
 #[derive(Serialize)]
 pub struct SigmaCurve {
@@ -78,10 +75,12 @@ pub struct BlenderCurve {
     pub absorption: Vec<[f64; 3]>,
 }
 
+/// One region of the result: its melanin curves (first in the object, as `eumelanin` and
+/// `pheomelanin`, each with its `std`), then what the fitter adds.
 #[derive(Serialize)]
 pub struct RegionJson {
-    pub eumelanin: Curve,
-    pub pheomelanin: Curve,
+    #[serde(flatten)]
+    pub melanin: RegionCurves,
     pub sigma_a: SigmaCurve,
     pub pbrt: PbrtCurve,
     pub blender: BlenderCurve,
@@ -198,7 +197,8 @@ pub struct EnvironmentJson {
 
 #[derive(Serialize)]
 pub struct FitJson {
-    pub schema: &'static str,
+    /// Always [`SCHEMA`].
+    pub schema: Schema,
     pub photo: String,
     pub width: usize,
     pub height: usize,
@@ -288,15 +288,17 @@ pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
         regions.insert(
             reg.name.clone(),
             RegionJson {
-                eumelanin: Curve {
-                    t: t.clone(),
-                    value: reg.rho_e.iter().map(|&v| r6(v)).collect(),
-                    std: reg.std_e.iter().map(|&v| r6(v)).collect(),
-                },
-                pheomelanin: Curve {
-                    t: t.clone(),
-                    value: reg.rho_p.iter().map(|&v| r6(v)).collect(),
-                    std: reg.std_p.iter().map(|&v| r6(v)).collect(),
+                melanin: RegionCurves {
+                    eumelanin: MelaninCurve {
+                        t: t.clone(),
+                        value: reg.rho_e.iter().map(|&v| r6(v)).collect(),
+                        std: Some(reg.std_e.iter().map(|&v| r6(v)).collect()),
+                    },
+                    pheomelanin: MelaninCurve {
+                        t: t.clone(),
+                        value: reg.rho_p.iter().map(|&v| r6(v)).collect(),
+                        std: Some(reg.std_p.iter().map(|&v| r6(v)).collect()),
+                    },
                 },
                 sigma_a: SigmaCurve {
                     t: t.clone(),
@@ -323,7 +325,7 @@ pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
     let e = state.physical.exposure;
     let d = state.light_dir;
     FitJson {
-        schema: SCHEMA,
+        schema: Schema,
         photo: state.spec.photo.display().to_string(),
         width: state.width,
         height: state.height,
