@@ -46,7 +46,7 @@
 //! The schema tag and the melanin curves (`regions.NAME.eumelanin` / `pheomelanin`) are
 //! [`melanin_physics::fit_file`]'s types, the ones the renderer and the exports read back.
 use crate::compare::Quality;
-use crate::fit::FitState;
+use crate::fit::{FitState, RegionResult};
 use melanin_physics::absorption::{sigma_a_rho, to_blender, to_pbrt, Melanin};
 use melanin_physics::fit_file::{MelaninCurve, RegionCurves, Schema};
 use serde::Serialize;
@@ -254,6 +254,20 @@ fn round_numbers(v: serde_json::Value) -> serde_json::Value {
     }
 }
 
+/// A region's melanin curves as written: knots, values and std rounded by [`r6`].
+pub fn region_curves(reg: &RegionResult) -> RegionCurves {
+    let t: Vec<f64> = reg.knots_t.iter().map(|&v| r6(v)).collect();
+    let curve = |value: &[f64], std: &[f64]| MelaninCurve {
+        t: t.clone(),
+        value: value.iter().map(|&v| r6(v)).collect(),
+        std: Some(std.iter().map(|&v| r6(v)).collect()),
+    };
+    RegionCurves {
+        eumelanin: curve(&reg.rho_e, &reg.std_e),
+        pheomelanin: curve(&reg.rho_p, &reg.std_p),
+    }
+}
+
 /// The JSON document of a fit.
 pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
     let mut regions = BTreeMap::new();
@@ -288,18 +302,7 @@ pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
         regions.insert(
             reg.name.clone(),
             RegionJson {
-                melanin: RegionCurves {
-                    eumelanin: MelaninCurve {
-                        t: t.clone(),
-                        value: reg.rho_e.iter().map(|&v| r6(v)).collect(),
-                        std: Some(reg.std_e.iter().map(|&v| r6(v)).collect()),
-                    },
-                    pheomelanin: MelaninCurve {
-                        t: t.clone(),
-                        value: reg.rho_p.iter().map(|&v| r6(v)).collect(),
-                        std: Some(reg.std_p.iter().map(|&v| r6(v)).collect()),
-                    },
-                },
+                melanin: region_curves(reg),
                 sigma_a: SigmaCurve {
                     t: t.clone(),
                     rgb: sig,
@@ -427,7 +430,117 @@ pub fn write_json_atomic(path: &std::path::Path, v: &impl Serialize) -> Result<(
 
 #[cfg(test)]
 mod tests {
-    use super::r6;
+    use super::*;
+    use melanin_physics::fit_file::FitCurves;
+    use melanin_render::scene::FitMelanin;
+    use melanin_render::strand_melanin::Curve;
+    use proptest::prelude::*;
+
+    /// A fitted region of `n` evenly spaced knots (as the fitter places them).
+    fn region(name: &str, rho_e: Vec<f64>, rho_p: Vec<f64>, std: Vec<f64>) -> RegionResult {
+        let n = rho_e.len();
+        RegionResult {
+            name: name.into(),
+            knots_t: (0..n)
+                .map(|i| {
+                    if n == 1 {
+                        0.5
+                    } else {
+                        i as f64 / (n - 1) as f64
+                    }
+                })
+                .collect(),
+            rho_e,
+            rho_p,
+            std_e: std.clone(),
+            std_p: std,
+            pixels: 10,
+            clipped: 0,
+            t_min: 0.0,
+            t_max: 1.0,
+        }
+    }
+
+    /// The region object as the result writes it, around the curves.
+    fn region_json(reg: &RegionResult) -> RegionJson {
+        RegionJson {
+            melanin: region_curves(reg),
+            sigma_a: SigmaCurve {
+                t: vec![],
+                rgb: vec![],
+            },
+            pbrt: PbrtCurve {
+                t: vec![],
+                eumelanin: vec![],
+                pheomelanin: vec![],
+            },
+            blender: BlenderCurve {
+                t: vec![],
+                melanin: vec![],
+                melanin_redness: vec![],
+                absorption: vec![],
+            },
+            pixels: reg.pixels,
+            clipped: reg.clipped,
+            t_range: [reg.t_min, reg.t_max],
+            bins: vec![],
+        }
+    }
+
+    #[test]
+    fn a_region_starts_with_its_melanin_curves() {
+        let reg = region("a", vec![0.4, 0.1], vec![0.05, 0.06], vec![0.01, 0.02]);
+        let text = serde_json::to_string(&region_json(&reg)).unwrap();
+        assert!(
+            text.starts_with(
+                r#"{"eumelanin":{"t":[0.0,1.0],"value":[0.4,0.1],"std":[0.01,0.02]},"pheomelanin":{"t":[0.0,1.0],"value":[0.05,0.06],"std":[0.01,0.02]},"sigma_a":"#
+            ),
+            "{text}"
+        );
+    }
+
+    proptest! {
+        /// What the result writes, the shared reader reads back: the rounded curves, and the
+        /// renderer's curves through them.
+        #[test]
+        fn written_curves_read_back_equal(
+            knots in proptest::collection::vec((0.0..=1.0f64, 0.0..=1.0f64, 0.0..=1.0f64), 1..6),
+            names in proptest::collection::btree_set("[a-z_ ]{1,8}", 1..4),
+        ) {
+            let e: Vec<f64> = knots.iter().map(|k| k.0).collect();
+            let p: Vec<f64> = knots.iter().map(|k| k.1).collect();
+            let std: Vec<f64> = knots.iter().map(|k| k.2).collect();
+            let regions: Vec<RegionResult> =
+                names.iter().map(|n| region(n, e.clone(), p.clone(), std.clone())).collect();
+            let doc = serde_json::json!({
+                "schema": Schema,
+                "photo": "p.png",
+                "regions": regions
+                    .iter()
+                    .map(|r| (r.name.clone(), region_json(r)))
+                    .collect::<BTreeMap<_, _>>(),
+            });
+            let text = serde_json::to_string_pretty(&doc).unwrap();
+            let back = FitCurves::parse(&text).unwrap();
+            prop_assert_eq!(back.regions.len(), regions.len());
+            for r in &regions {
+                prop_assert_eq!(&back.regions[&r.name], &region_curves(r));
+            }
+            let scene = FitMelanin::parse(&text, std::path::Path::new("F.json")).unwrap();
+            for ((name, ce, cp), r) in scene.regions.iter().zip(&regions) {
+                prop_assert_eq!(name, &r.name);
+                let want = |v: &[f64]| {
+                    if v.len() == 1 {
+                        Curve::Constant(r6(v[0]))
+                    } else {
+                        Curve::Linear(r.knots_t.iter().zip(v).map(|(&t, &v)| (r6(t), r6(v))).collect())
+                    }
+                };
+                prop_assert_eq!(ce, &want(&r.rho_e));
+                prop_assert_eq!(cp, &want(&r.rho_p));
+            }
+        }
+    }
 
     #[test]
     fn rounding_keeps_six_digits() {
