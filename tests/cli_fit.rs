@@ -50,8 +50,20 @@ fn bundled_example_writes_fit_compare_and_curves() {
         "--quiet printed {:?}",
         String::from_utf8_lossy(&o.stdout)
     );
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(&fit).unwrap()).unwrap();
+    let text = std::fs::read_to_string(&fit).unwrap();
+    let v: Value = serde_json::from_str(&text).unwrap();
     assert_eq!(v["schema"], "melanin-fit/1");
+    // The shared reader of the melanin curves reads back exactly what was written.
+    let curves = melanin_physics::fit_file::FitCurves::parse(&text).unwrap();
+    let back = serde_json::to_value(&curves).unwrap();
+    assert_eq!(back["schema"], v["schema"]);
+    let written = v["regions"].as_object().unwrap();
+    assert_eq!(curves.regions.len(), written.len());
+    for (name, r) in written {
+        for key in ["eumelanin", "pheomelanin"] {
+            assert_eq!(back["regions"][name][key], r[key], "{name}.{key}");
+        }
+    }
     let r = &v["regions"]["swatch"];
     for key in ["eumelanin", "pheomelanin"] {
         assert_eq!(r[key]["t"].as_array().unwrap().len(), 2);
