@@ -20,7 +20,8 @@
 //! the pieces' t.
 //!
 //! The FIT.json is read with [`melanin_render::scene::FitMelanin`], the reader of
-//! `melanin render --params`, so the exports see exactly the curves the renderer sees.
+//! `melanin render --params` (through [`melanin_physics::fit_file`], the curves' types the
+//! fitter writes), so the exports see exactly the curves the renderer sees.
 
 pub mod blender;
 pub mod mitsuba;
