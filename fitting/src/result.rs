@@ -254,7 +254,7 @@ fn round_numbers(v: serde_json::Value) -> serde_json::Value {
     }
 }
 
-/// A region's melanin curves as written: knots, values and std rounded by [`r6`].
+/// A region's melanin curves as written: knots, values and std rounded to 6 significant digits.
 pub fn region_curves(reg: &RegionResult) -> RegionCurves {
     let t: Vec<f64> = reg.knots_t.iter().map(|&v| r6(v)).collect();
     let curve = |value: &[f64], std: &[f64]| MelaninCurve {
