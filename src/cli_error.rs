@@ -54,6 +54,18 @@ impl From<melanin_physics::absorption::AbsorptionError> for CliError {
     }
 }
 
+/// An image name or file at fault is the user's input (exit code 2); a failed write is a
+/// failure (exit code 1).
+impl From<melanin_render::error::ImageError> for CliError {
+    fn from(e: melanin_render::error::ImageError) -> CliError {
+        if e.is_input() {
+            CliError::Usage(e.to_string())
+        } else {
+            CliError::Failure(e.to_string())
+        }
+    }
+}
+
 /// Writes `text` to stdout. `println!` panics when stdout is closed (`melanin ... | head`); this
 /// returns an error instead, and treats a closed pipe as success since the reader is done.
 pub fn write_stdout(text: &str) -> Result<(), CliError> {

@@ -139,11 +139,9 @@ fn big_photo(src: &Path, dst: &Path) -> Result<f64, CliError> {
     );
     let scale = BIG_SIDE as f64 / img.width() as f64;
     melanin_render::atomic_file::replace_with(dst, |tmp| {
-        image::DynamicImage::ImageRgb8(big)
-            .save_with_format(tmp, image::ImageFormat::Jpeg)
-            .map_err(|e| e.to_string())
+        image::DynamicImage::ImageRgb8(big).save_with_format(tmp, image::ImageFormat::Jpeg)
     })
-    .map_err(fail)?;
+    .map_err(|e| fail(e.to_string()))?;
     Ok(scale)
 }
 

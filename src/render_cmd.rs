@@ -84,7 +84,7 @@ fn warn(m: &str) {
 
 pub fn run(args: Args) -> Result<(), CliError> {
     // Check the output name before any work.
-    FileKind::of(&args.output).map_err(CliError::usage)?;
+    FileKind::of(&args.output)?;
     let mut scene_file =
         SceneFile::load(&args.scene).map_err(|e| CliError::usage(e.to_string()))?;
     if let Some(p) = &args.params {
@@ -169,7 +169,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let out = integrator::render(&scene, &settings, &progress).map_err(CliError::usage)?;
     bar.finish_and_clear();
 
-    image_io::write_image(&args.output, &out.image).map_err(CliError::failure)?;
+    image_io::write_image(&args.output, &out.image)?;
     if args.aov {
         write_aovs(&args.output, &out, &region_colours)?;
     }
@@ -215,8 +215,7 @@ fn write_aovs(output: &Path, out: &RenderOutput, colours: &[[u8; 3]]) -> Result<
         .iter()
         .map(|r| r.map_or([0, 0, 0], |i| colours.get(i).copied().unwrap_or([255; 3])))
         .collect();
-    image_io::write_png_codes(&aov_path(output, "region", "png"), w, h, &codes)
-        .map_err(CliError::failure)?;
+    image_io::write_png_codes(&aov_path(output, "region", "png"), w, h, &codes)?;
     let grey = |v: &[f64]| Image {
         width: w,
         height: h,
@@ -227,8 +226,7 @@ fn write_aovs(output: &Path, out: &RenderOutput, colours: &[[u8; 3]]) -> Result<
         .iter()
         .map(|&t| if t.is_nan() { -1.0 } else { t })
         .collect();
-    image_io::write_image(&aov_path(output, "t", "exr"), &grey(&t)).map_err(CliError::failure)?;
-    image_io::write_image(&aov_path(output, "coverage", "exr"), &grey(&out.coverage))
-        .map_err(CliError::failure)?;
+    image_io::write_image(&aov_path(output, "t", "exr"), &grey(&t))?;
+    image_io::write_image(&aov_path(output, "coverage", "exr"), &grey(&out.coverage))?;
     Ok(())
 }

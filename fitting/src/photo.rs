@@ -330,9 +330,8 @@ pub fn save_srgb_png(
 /// Saves an image atomically (a temporary file beside it, then rename:
 /// [`melanin_render::atomic_file`]) in the given format.
 pub fn save_atomic(path: &Path, img: &DynamicImage, fmt: image::ImageFormat) -> Result<(), String> {
-    melanin_render::atomic_file::replace_with(path, |tmp| {
-        img.save_with_format(tmp, fmt).map_err(|e| e.to_string())
-    })
+    melanin_render::atomic_file::replace_with(path, |tmp| img.save_with_format(tmp, fmt))
+        .map_err(String::from)
 }
 
 #[cfg(test)]

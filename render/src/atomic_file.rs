@@ -5,6 +5,7 @@
 //!
 //! The temporary name is `.NAME.PID.N.tmp`: hidden, unique per process and call, so it never
 //! clobbers a user's own `NAME.tmp` and two writers of the same target do not share one.
+use crate::error::WriteError;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -24,22 +25,25 @@ pub fn temporary_path(path: &Path) -> PathBuf {
 }
 
 /// Runs `write` on a temporary path beside `path`, then renames the result over `path`.
-/// `write`'s error (a message) is returned as `PATH: cannot write: MESSAGE`.
-pub fn replace_with(
+/// `write`'s error is returned as [`WriteError::Write`] (`PATH: cannot write: MESSAGE`).
+pub fn replace_with<E: std::fmt::Display>(
     path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), String>,
-) -> Result<(), String> {
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), WriteError> {
     let tmp = temporary_path(path);
     if let Err(e) = write(&tmp) {
         let _ = std::fs::remove_file(&tmp);
-        return Err(format!("{}: cannot write: {e}", path.display()));
+        return Err(WriteError::Write {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        });
     }
-    std::fs::rename(&tmp, path).map_err(|e| {
+    std::fs::rename(&tmp, path).map_err(|error| {
         let _ = std::fs::remove_file(&tmp);
-        format!(
-            "{}: cannot move the new file into place: {e}",
-            path.display()
-        )
+        WriteError::Rename {
+            path: path.to_path_buf(),
+            error,
+        }
     })
 }
 
@@ -85,9 +89,10 @@ mod tests {
         std::fs::write(&target, "old").unwrap();
         let err = replace_with(&target, |tmp| {
             std::fs::write(tmp, "half").unwrap();
-            Err("encoder failed".into())
+            Err("encoder failed")
         })
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(
             err.contains("out.json") && err.contains("encoder failed"),
             "{err}"
@@ -122,8 +127,6 @@ mod tests {
     fn writing_into_a_missing_directory_is_an_error_not_a_panic() {
         let d = dir("missing");
         assert!(write_bytes(&d.join("no/such/dir/f.bin"), b"x").is_err());
-        assert!(replace_with(&d.join("no/f.bin"), |t| std::fs::write(t, "x")
-            .map_err(|e| e.to_string()))
-        .is_err());
+        assert!(replace_with(&d.join("no/f.bin"), |t| std::fs::write(t, "x")).is_err());
     }
 }

@@ -3,6 +3,7 @@
 //! Values are clamped to [0, 1] only when encoding 8-bit PNG (EXR keeps the full range).
 //! Every file is written atomically: encoded to a temporary file beside the target ([`crate::atomic_file`]), then renamed, so
 //! a reader never sees half a file and a failed render leaves the old file in place.
+use crate::error::ImageError;
 use image::{ImageFormat, Rgb, Rgb32FImage, RgbImage};
 use std::path::{Path, PathBuf};
 
@@ -80,7 +81,8 @@ pub enum FileKind {
 }
 
 impl FileKind {
-    pub fn of(path: &Path) -> Result<FileKind, String> {
+    /// The kind of an output name; [`ImageError::UnknownKind`] for any other extension.
+    pub fn of(path: &Path) -> Result<FileKind, ImageError> {
         match path
             .extension()
             .and_then(|e| e.to_str())
@@ -89,10 +91,9 @@ impl FileKind {
         {
             Some("png") => Ok(FileKind::Png),
             Some("exr") => Ok(FileKind::Exr),
-            _ => Err(format!(
-                "{}: output must end in .png (8-bit sRGB) or .exr (linear float)",
-                path.display()
-            )),
+            _ => Err(ImageError::UnknownKind {
+                path: path.to_path_buf(),
+            }),
         }
     }
 }
@@ -102,12 +103,12 @@ impl FileKind {
 fn atomic(
     path: &Path,
     save: impl FnOnce(&Path) -> Result<(), image::ImageError>,
-) -> Result<(), String> {
-    crate::atomic_file::replace_with(path, |tmp| save(tmp).map_err(|e| e.to_string()))
+) -> Result<(), ImageError> {
+    Ok(crate::atomic_file::replace_with(path, save)?)
 }
 
 /// Writes `img` as linear f32 EXR or 8-bit sRGB PNG, chosen by the extension.
-pub fn write_image(path: &Path, img: &Image) -> Result<(), String> {
+pub fn write_image(path: &Path, img: &Image) -> Result<(), ImageError> {
     match FileKind::of(path)? {
         FileKind::Exr => {
             let buf = Rgb32FImage::from_fn(img.width, img.height, |x, y| {
@@ -132,7 +133,7 @@ pub fn write_png_codes(
     width: u32,
     height: u32,
     codes: &[[u8; 3]],
-) -> Result<(), String> {
+) -> Result<(), ImageError> {
     let buf = RgbImage::from_fn(width, height, |x, y| {
         Rgb(codes[y as usize * width as usize + x as usize])
     });
@@ -141,9 +142,11 @@ pub fn write_png_codes(
 
 /// Reads an image as linear RGB: EXR (and other float formats) as stored, 8/16-bit files
 /// through the sRGB curve.
-pub fn read_linear(path: &Path) -> Result<Image, String> {
-    let dynimg =
-        image::open(path).map_err(|e| format!("{}: cannot read image: {e}", path.display()))?;
+pub fn read_linear(path: &Path) -> Result<Image, ImageError> {
+    let dynimg = image::open(path).map_err(|error| ImageError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
     let float = matches!(
         dynimg,
         image::DynamicImage::ImageRgb32F(_) | image::DynamicImage::ImageRgba32F(_)
@@ -207,19 +210,16 @@ pub struct MaskedDeltaE {
 /// Per-pixel and mean-colour Delta E00 ([`delta_e00`]) of `a` against `b` over the pixels
 /// where `mask` is true (the benches' and diagnostics' one error measure). An error when the
 /// images and the mask differ in size; all zeros when the mask is empty.
-pub fn masked_delta_e00(a: &Image, b: &Image, mask: &[bool]) -> Result<MaskedDeltaE, String> {
+pub fn masked_delta_e00(a: &Image, b: &Image, mask: &[bool]) -> Result<MaskedDeltaE, ImageError> {
     if (a.width, a.height) != (b.width, b.height)
         || mask.len() != a.pixels.len()
         || a.pixels.len() != b.pixels.len()
     {
-        return Err(format!(
-            "images of {} x {} and {} x {} pixels with a mask of {}: sizes differ",
-            a.width,
-            a.height,
-            b.width,
-            b.height,
-            mask.len()
-        ));
+        return Err(ImageError::SizeMismatch {
+            a: (a.width, a.height),
+            b: (b.width, b.height),
+            mask: mask.len(),
+        });
     }
     let (mut s, mut s2, mut n) = (0.0, 0.0, 0usize);
     let (mut ma, mut mb) = ([0.0; 3], [0.0; 3]);
@@ -277,9 +277,11 @@ mod tests {
         assert!(d.of_mean > 0.0 && d.of_mean < e, "{d:?}");
         assert_eq!(masked_delta_e00(&a, &a, &[true; 4]).unwrap().mean, 0.0);
         assert_eq!(masked_delta_e00(&a, &b, &[false; 4]).unwrap().pixels, 0);
-        assert!(masked_delta_e00(&a, &b, &[true; 3])
-            .unwrap_err()
-            .contains("sizes differ"));
+        let e = masked_delta_e00(&a, &b, &[true; 3]).unwrap_err();
+        assert!(
+            e.is_input() && e.to_string().contains("sizes differ"),
+            "{e}"
+        );
     }
     use super::*;
 
@@ -345,9 +347,8 @@ mod tests {
             })
             .collect();
         assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
-        assert!(write_image(&dir.join("a.jpg"), &img)
-            .unwrap_err()
-            .contains(".png"));
+        let e = write_image(&dir.join("a.jpg"), &img).unwrap_err();
+        assert!(e.is_input() && e.to_string().contains(".png"), "{e}");
         assert_eq!(aov_path(&png, "t", "exr"), dir.join("a.t.exr"));
         std::fs::remove_dir_all(&dir).ok();
     }

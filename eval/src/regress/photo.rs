@@ -198,7 +198,8 @@ pub(super) fn write_photo(
                 .encode_image(&img)
                 .map_err(|e| e.to_string())?;
             std::io::Write::flush(&mut wr).map_err(|e| e.to_string())
-        }),
+        })
+        .map_err(String::from),
     }
 }
 
