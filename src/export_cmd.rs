@@ -63,7 +63,7 @@ fn cli(e: ExportError) -> CliError {
 }
 
 pub fn run(args: Args) -> Result<(), CliError> {
-    let target: Target = args.to.parse().map_err(CliError::usage)?;
+    let target: Target = args.to.parse().map_err(cli)?;
     // Options of one renderer given for another are a mistake worth saying.
     let only = |given: bool, flag: &str, for_target: Target| {
         if given && target != for_target {

@@ -83,7 +83,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
             .map_err(|e| CliError::usage(e.0))?;
         let photo =
             melanin_fitting::fit::open_photo(&spec).map_err(|e| CliError::usage(e.to_string()))?;
-        let plan = plan_fit(&spec, &photo, &FitPlanOptions::default()).map_err(CliError::usage)?;
+        let plan = plan_fit(&spec, &photo, &FitPlanOptions::default())
+            .map_err(|e| CliError::usage(e.0))?;
         write_stdout(&plan.explain())
     } else {
         Err(CliError::usage(format!(
@@ -103,7 +104,7 @@ pub fn explain_fit<'a>(
 ) -> Result<Option<PlannedFit<'a>>, CliError> {
     let Some(to) = to else { return Ok(None) };
     let p = PlannedFit::new(spec, photo, physics, &FitPlanOptions::default())
-        .map_err(CliError::usage)?;
+        .map_err(|e| CliError::usage(e.0))?;
     if to == "stdout" {
         write_stdout(&p.plan.explain())?;
     } else {

@@ -328,7 +328,7 @@ pub fn calibrate(
     photo: &Photo,
     chart: &Chart,
     code_of: impl Fn(f64) -> Option<f64>,
-) -> Result<ChartCalibration, String> {
+) -> Result<ChartCalibration, SpecError> {
     let meas = measure(photo, chart);
     let refs: Vec<[f64; 3]> = chart.patches.iter().map(|p| p.albedo()).collect();
     let mut ok = vec![[false; 3]; meas.len()];
@@ -347,10 +347,10 @@ pub fn calibrate(
         }
     }
     if let Some(c) = (0..3).find(|&c| n[c] == 0) {
-        return Err(format!(
+        return Err(SpecError(format!(
             "key `exposure.chart`: no patch is usable in the {} channel (all clipped, black, or outside codes [{CODE_NOISE_FLOOR}, {CODE_CLIP})): the chart cannot set the exposure",
             ["red", "green", "blue"][c]
-        ));
+        )));
     }
     // Least squares in ln: ln G_c is the mean of ln(y / a) over the usable patches.
     let gains = [0, 1, 2].map(|c| (sum[c] / n[c] as f64).exp());

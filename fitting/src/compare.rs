@@ -18,6 +18,7 @@
 //! Colour difference: CIEDE2000 (the render crate's, palette) in CIELAB D65 of the linear values
 //! as they are in the photo (white = 1).
 use crate::display::DisplayResponse;
+use crate::error::OutputError;
 use crate::fit::FitState;
 use crate::photo::{save_atomic, Photo};
 use crate::rerender::RegionRerender;
@@ -384,17 +385,16 @@ pub fn write_compare(
     photo: &Photo,
     rerenders: &[RegionRerender],
     path: &std::path::Path,
-) -> Result<(), String> {
+) -> Result<(), OutputError> {
     use plotters::prelude::*;
     crate::plot::register_font()?;
     if rerenders.len() != state.regions.len()
         || rerenders.iter().enumerate().any(|(i, rr)| rr.region != i)
     {
-        return Err(format!(
-            "compare image: {} re-renders for {} regions",
-            rerenders.len(),
-            state.regions.len()
-        ));
+        return Err(OutputError::Rerenders {
+            rerenders: rerenders.len(),
+            regions: state.regions.len(),
+        });
     }
     let regions: Vec<RegionImages> = (0..state.regions.len())
         .map(|r| region_images(state, photo, r))
@@ -446,7 +446,6 @@ pub fn write_compare(
         let small = ("sans-serif", 12).into_font().color(&BLACK);
         let text = |t: String, x: usize, y: usize, st: &TextStyle| {
             root.draw(&Text::new(t, (x as i32, y as i32), st.clone()))
-                .map_err(|e| e.to_string())
         };
         for (k, (reg, rr)) in state.regions.iter().zip(rerenders).enumerate() {
             let oy = MARGIN + k * (PANEL_H + LABEL_H + MARGIN);
@@ -505,8 +504,7 @@ pub fn write_compare(
             root.draw(&Rectangle::new(
                 [(bx + i, by), (bx + i + 1, by + 10)],
                 RGBColor(c[0], c[1], c[2]).filled(),
-            ))
-            .map_err(|e| e.to_string())?;
+            ))?;
         }
         text(
             format!("0 .. {DE_MAX:.0} surrogate per-pixel Delta E00"),
@@ -514,10 +512,10 @@ pub fn write_compare(
             fy + 48,
             &small,
         )?;
-        root.present().map_err(|e| e.to_string())?;
+        root.present()?;
     }
     let img = image::RgbImage::from_raw(width as u32, height as u32, buf)
-        .ok_or("compare image buffer size")?;
+        .ok_or(OutputError::Buffer("compare image"))?;
     save_atomic(
         path,
         &image::DynamicImage::ImageRgb8(img),

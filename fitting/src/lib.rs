@@ -13,6 +13,7 @@ pub mod binning;
 pub mod chart;
 pub mod compare;
 pub mod display;
+pub mod error;
 pub mod export;
 pub mod fit;
 pub mod least_squares;

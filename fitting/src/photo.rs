@@ -8,6 +8,7 @@
 //! Clipped pixels carry no information about the colour of the hair (a channel at the top of the
 //! range could have been any brighter value), so they are marked and left out of the fit, and
 //! counted so the report can say how many were lost.
+use crate::error::OutputError;
 use crate::response::Response;
 use image::{DynamicImage, ImageDecoder, ImageReader};
 use std::path::Path;
@@ -77,6 +78,19 @@ pub enum PhotoError {
     Format { path: String, msg: String },
 }
 
+/// Why a decoded image cannot be a photo ([`Photo::from_dynamic`]); [`Photo::open`] gives it
+/// as [`PhotoError::Format`], with the file.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// The image has no pixels.
+    #[error("the image is empty (0 pixels)")]
+    Empty,
+    /// A pixel layout the fitter does not read (8/16-bit grey or RGB, with or without alpha,
+    /// and 32-bit float RGB are read).
+    #[error("unsupported pixel format {0:?}")]
+    Unsupported(image::ColorType),
+}
+
 /// Exact sRGB decoding of one encoded value in [0, 1] to linear (IEC 61966-2-1; the render
 /// crate's curve).
 pub fn srgb_to_linear(c: f64) -> f64 {
@@ -138,19 +152,25 @@ impl Photo {
             .unwrap_or(image::metadata::Orientation::NoTransforms);
         let mut img = DynamicImage::from_decoder(decoder).map_err(|e| rerr(e.to_string()))?;
         img.apply_orientation(orientation);
-        Photo::from_dynamic_as(&img, decode).map_err(|msg| PhotoError::Format { path: p, msg })
+        Photo::from_dynamic_as(&img, decode).map_err(|e| PhotoError::Format {
+            path: p,
+            msg: e.to_string(),
+        })
     }
 
     /// Converts a decoded image: integer formats through the sRGB curve, floats as linear.
-    pub fn from_dynamic(img: &DynamicImage) -> Result<Photo, String> {
+    pub fn from_dynamic(img: &DynamicImage) -> Result<Photo, DecodeError> {
         Photo::from_dynamic_as(img, None)
     }
 
     /// [`Photo::from_dynamic`] with a decoding (None: the default of the image's kind).
-    pub fn from_dynamic_as(img: &DynamicImage, decode: Option<Decode>) -> Result<Photo, String> {
+    pub fn from_dynamic_as(
+        img: &DynamicImage,
+        decode: Option<Decode>,
+    ) -> Result<Photo, DecodeError> {
         let (w, h) = (img.width() as usize, img.height() as usize);
         if w == 0 || h == 0 {
-            return Err("the image is empty (0 pixels)".into());
+            return Err(DecodeError::Empty);
         }
         match img {
             DynamicImage::ImageLuma8(_)
@@ -233,7 +253,7 @@ impl Photo {
                 ph.transfer = transfer_of(decode);
                 Ok(ph)
             }
-            other => Err(format!("unsupported pixel format {:?}", other.color())),
+            other => Err(DecodeError::Unsupported(other.color())),
         }
     }
 
@@ -318,7 +338,7 @@ pub fn save_srgb_png(
     width: usize,
     height: usize,
     rgb: &[[f64; 3]],
-) -> Result<(), String> {
+) -> Result<(), OutputError> {
     let mut buf = image::RgbImage::new(width as u32, height as u32);
     for (i, px) in buf.pixels_mut().enumerate() {
         let p = rgb[i];
@@ -329,9 +349,14 @@ pub fn save_srgb_png(
 
 /// Saves an image atomically (a temporary file beside it, then rename:
 /// [`melanin_render::atomic_file`]) in the given format.
-pub fn save_atomic(path: &Path, img: &DynamicImage, fmt: image::ImageFormat) -> Result<(), String> {
-    melanin_render::atomic_file::replace_with(path, |tmp| img.save_with_format(tmp, fmt))
-        .map_err(String::from)
+pub fn save_atomic(
+    path: &Path,
+    img: &DynamicImage,
+    fmt: image::ImageFormat,
+) -> Result<(), OutputError> {
+    Ok(melanin_render::atomic_file::replace_with(path, |tmp| {
+        img.save_with_format(tmp, fmt)
+    })?)
 }
 
 #[cfg(test)]

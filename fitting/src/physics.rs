@@ -14,6 +14,7 @@
 //! Uniform offsets left the R lobe of dark hair 6 % and the TRT of light brown 2-3 % below
 //! the renderer's on those swatches. Marschner's model is far field throughout and is used as
 //! it is.
+use crate::spec::SpecError;
 use crate::surrogate::PixelPhysics;
 use glam::DVec3;
 use melanin_physics::dual_scattering::{DualScattering, TableResolution};
@@ -55,10 +56,12 @@ impl RenderPhysics {
 
     /// The fibre model from the spec's optional `fiber` object (the scene files' JSON: unknown
     /// keys and out-of-range values rejected, errors name the key).
-    pub fn params_from_spec(fiber: Option<&serde_json::Value>) -> Result<FiberConfig, String> {
+    pub fn params_from_spec(fiber: Option<&serde_json::Value>) -> Result<FiberConfig, SpecError> {
         match fiber {
             None => Ok(FiberConfig::default()),
-            Some(v) => FiberConfig::from_json(v).map_err(|e| format!("key `fiber`: {e}")),
+            Some(v) => {
+                FiberConfig::from_json(v).map_err(|e| SpecError(format!("key `fiber`: {e}")))
+            }
         }
     }
 
@@ -154,6 +157,7 @@ mod tests {
         assert!(
             RenderPhysics::params_from_spec(Some(&serde_json::json!({"etaa": 1.5})))
                 .unwrap_err()
+                .0
                 .contains("etaa")
         );
     }

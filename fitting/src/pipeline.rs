@@ -92,8 +92,8 @@ pub fn open_inputs(
 
     progress("fibre model tables");
     let t = Instant::now();
-    let params =
-        RenderPhysics::params_from_spec(spec.fiber.as_ref()).map_err(PipelineError::Input)?;
+    let params = RenderPhysics::params_from_spec(spec.fiber.as_ref())
+        .map_err(|e| PipelineError::Input(e.0))?;
     let physics = RenderPhysics::new(params);
     times.push((
         "fibre model (dual-scattering table)".into(),
@@ -173,14 +173,15 @@ pub fn fit_to_files(
             )));
         }
         crate::compare::write_compare(&state, photo, &rerenders, p)
-            .map_err(PipelineError::Write)?;
+            .map_err(|e| PipelineError::Write(e.to_string()))?;
     }
     if let Some(p) = outputs.plot {
         progress("plot");
-        crate::plot::write_plot(&state, p).map_err(PipelineError::Write)?;
+        crate::plot::write_plot(&state, p).map_err(|e| PipelineError::Write(e.to_string()))?;
     }
     let doc = crate::result::to_json(&state, &quality);
-    crate::result::write_json(&doc, outputs.fit).map_err(PipelineError::Write)?;
+    crate::result::write_json(&doc, outputs.fit)
+        .map_err(|e| PipelineError::Write(e.to_string()))?;
     times.push(("write outputs".into(), t.elapsed().as_secs_f64()));
     Ok(FitRun {
         state,

@@ -26,7 +26,7 @@ use crate::binning::t_of;
 use crate::fit::FitState;
 use crate::photo::Photo;
 use crate::physics::RenderPhysics;
-use crate::spec::{region_pixels, FitSpec};
+use crate::spec::{region_pixels, FitSpec, SpecError};
 use crate::surrogate::PixelPhysics;
 use glam::DVec3;
 use melanin_physics::marschner::FiberAngles;
@@ -89,8 +89,12 @@ fn identifiable(k: usize, knots: usize, t0: f64, t1: f64) -> bool {
 }
 
 /// Plans a fit of `spec` to `photo`.
-pub fn plan_fit(spec: &FitSpec, photo: &Photo, opts: &FitPlanOptions) -> Result<FitPlan, String> {
-    spec.check_against(photo).map_err(|e| e.to_string())?;
+pub fn plan_fit(
+    spec: &FitSpec,
+    photo: &Photo,
+    opts: &FitPlanOptions,
+) -> Result<FitPlan, SpecError> {
+    spec.check_against(photo)?;
     let mut out = spec.clone();
     out.regions.clear();
     let mut dropped = Vec::new();
@@ -116,7 +120,7 @@ pub fn plan_fit(spec: &FitSpec, photo: &Photo, opts: &FitPlanOptions) -> Result<
                 dropped.push((reg.name.clone(), why));
                 continue;
             }
-            Err(e) => return Err(e.to_string()),
+            Err(e) => return Err(e),
         };
         let (mut t0, mut t1) = (1.0f64, 0.0f64);
         for &i in &p.pixels {
@@ -133,7 +137,7 @@ pub fn plan_fit(spec: &FitSpec, photo: &Photo, opts: &FitPlanOptions) -> Result<
         out.regions.push(reg.clone());
     }
     if out.regions.is_empty() {
-        return Err("plan: no region has a usable pixel".into());
+        return Err(SpecError("plan: no region has a usable pixel".into()));
     }
     let k = spec.knots;
     let unidentifiable: Vec<usize> = observed
@@ -267,7 +271,7 @@ impl<'a> PlannedFit<'a> {
         photo: &Photo,
         physics: &'a RenderPhysics,
         opts: &FitPlanOptions,
-    ) -> Result<PlannedFit<'a>, String> {
+    ) -> Result<PlannedFit<'a>, SpecError> {
         let plan = plan_fit(spec, photo, opts)?;
         let cut = plan.deep_cut.map(|eps| CutPhysics {
             inner: physics,
@@ -465,6 +469,6 @@ mod tests {
             },
         )
         .unwrap_err();
-        assert!(e.contains("clipped"), "{e}");
+        assert!(e.0.contains("clipped"), "{e}");
     }
 }

@@ -1,6 +1,7 @@
 //! The curves plot (`--plot OUT.png`): rho_e(t) and rho_p(t) per region with +-1 std bands,
 //! knots marked, the observed t-range shaded. Drawn with plotters into a buffer, saved with the
 //! image crate (plotters' own encoder would pull a second image crate).
+use crate::error::OutputError;
 use crate::fit::FitState;
 use crate::objective::curve;
 use crate::photo::save_atomic;
@@ -9,14 +10,16 @@ use plotters::prelude::*;
 static FONT: &[u8] = include_bytes!("../../data/fonts/DejaVuSans.ttf");
 
 /// Registers the embedded DejaVu Sans as "sans-serif" (plotters panics on text without one).
-pub fn register_font() -> Result<(), String> {
-    static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| {
-            "the embedded font data/fonts/DejaVuSans.ttf is not a valid font".to_string()
-        })
-    })
-    .clone()
+pub fn register_font() -> Result<(), OutputError> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(OutputError::Font)
+    }
 }
 
 const COLOURS: [RGBColor; 6] = [
@@ -29,13 +32,13 @@ const COLOURS: [RGBColor; 6] = [
 ];
 
 /// Writes the curves plot.
-pub fn write_plot(state: &FitState, path: &std::path::Path) -> Result<(), String> {
+pub fn write_plot(state: &FitState, path: &std::path::Path) -> Result<(), OutputError> {
     register_font()?;
     let (w, h) = (1000u32, 480u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE)?;
         let (top, _) = root.split_vertically(h - 24);
         let panels = top.split_evenly((1, 2));
         for (pi, (panel, title)) in panels
@@ -61,15 +64,13 @@ pub fn write_plot(state: &FitState, path: &std::path::Path) -> Result<(), String
                 .margin(12)
                 .x_label_area_size(40)
                 .y_label_area_size(50)
-                .build_cartesian_2d(0.0f64..1.0f64, 0.0f64..ymax.min(1.0))
-                .map_err(|e| e.to_string())?;
+                .build_cartesian_2d(0.0f64..1.0f64, 0.0f64..ymax.min(1.0))?;
             chart
                 .configure_mesh()
                 .x_desc("t (root 0 -> tip 1)")
                 .y_desc("rho")
                 .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                .draw()?;
             for (r, reg) in state.regions.iter().enumerate() {
                 let col = COLOURS[r % COLOURS.len()];
                 let (v, s) = if pi == 0 {
@@ -83,34 +84,27 @@ pub fn write_plot(state: &FitState, path: &std::path::Path) -> Result<(), String
                 let hi: Vec<f64> = v.iter().zip(s).map(|(a, b)| (a + b).min(1.0)).collect();
                 let mut band: Vec<(f64, f64)> = ts.iter().map(|&t| (t, curve(&hi, t))).collect();
                 band.extend(ts.iter().rev().map(|&t| (t, curve(&lo, t))));
-                chart
-                    .draw_series(std::iter::once(Polygon::new(band, col.mix(0.18))))
-                    .map_err(|e| e.to_string())?;
+                chart.draw_series(std::iter::once(Polygon::new(band, col.mix(0.18))))?;
                 // Observed t-range: a thick line along the bottom.
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        vec![(reg.t_min, ymax * 0.01), (reg.t_max, ymax * 0.01)],
-                        col.stroke_width(5),
-                    )))
-                    .map_err(|e| e.to_string())?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(reg.t_min, ymax * 0.01), (reg.t_max, ymax * 0.01)],
+                    col.stroke_width(5),
+                )))?;
                 chart
                     .draw_series(LineSeries::new(
                         ts.iter().map(|&t| (t, curve(v, t))),
                         col.stroke_width(2),
-                    ))
-                    .map_err(|e| e.to_string())?
+                    ))?
                     .label(reg.name.clone())
                     .legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
                     });
                 let kts = reg.knots_t.clone();
-                chart
-                    .draw_series(
-                        kts.iter()
-                            .zip(v.iter())
-                            .map(|(&t, &y)| Circle::new((t, y), 4, col.filled())),
-                    )
-                    .map_err(|e| e.to_string())?;
+                chart.draw_series(
+                    kts.iter()
+                        .zip(v.iter())
+                        .map(|(&t, &y)| Circle::new((t, y), 4, col.filled())),
+                )?;
             }
             chart
                 .configure_series_labels()
@@ -118,18 +112,16 @@ pub fn write_plot(state: &FitState, path: &std::path::Path) -> Result<(), String
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                .draw()?;
         }
         root.draw(&Text::new(
             "bands: +-1 std (Gauss-Newton); dots: knots; bar at the bottom: observed t-range",
             (12, h as i32 - 16),
             ("sans-serif", 12).into_font().color(&BLACK),
-        ))
-        .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+        ))?;
+        root.present()?;
     }
-    let img = image::RgbImage::from_raw(w, h, buf).ok_or("plot buffer size")?;
+    let img = image::RgbImage::from_raw(w, h, buf).ok_or(OutputError::Buffer("plot"))?;
     save_atomic(
         path,
         &image::DynamicImage::ImageRgb8(img),

@@ -27,6 +27,7 @@
 //! * **Cost.** [`SPP`] samples per pixel, at most [`MAX_RENDER_PIXELS`] pixels (larger regions
 //!   are rendered at a lower resolution, their fibres [`FIBRE_PX`] wide in those pixels). Fixed
 //!   seeds: the same fit gives the same image.
+use crate::error::RerenderError;
 use crate::fit::FitState;
 use crate::objective::{curve, knot_ts};
 use crate::photo::Photo;
@@ -97,7 +98,7 @@ pub fn region_rect(state: &FitState, r: usize) -> Option<[usize; 4]> {
 
 /// The fibre model of the fit (its spec's `fiber`, else the default model) with its
 /// dual-scattering table: what [`rerender_region`] shades with.
-pub fn fibre_shading(state: &FitState) -> Result<DualScattering, String> {
+pub fn fibre_shading(state: &FitState) -> Result<DualScattering, RerenderError> {
     let config = RenderPhysics::params_from_spec(state.spec.fiber.as_ref())?;
     Ok(DualScattering::new(config.build()?))
 }
@@ -140,10 +141,13 @@ fn region_scene(
     rect: [usize; 4],
     width: usize,
     height: usize,
-) -> Result<SceneFile, String> {
+) -> Result<SceneFile, RerenderError> {
     let reg = &state.regions[r];
     let spec_reg = &state.spec.regions[r];
-    let at = |m: String| format!("re-render of region \"{}\": {m}", reg.name);
+    let at = |message: String| RerenderError::Region {
+        region: reg.name.clone(),
+        message,
+    };
     let def = SwatchSpec::default();
     // Photo pixels per re-render pixel, then photo pixels per swatch unit (the swatch is
     // specified in millimetres).
@@ -221,7 +225,7 @@ fn region_scene(
     let (ta, tb) = (s0 * rate, (s1 - s0) * rate);
     let centre = [(x0 + x1) / 2.0, (y0 + y1) / 2.0];
     let camera_z = k * 10.0 + 10.0;
-    let fiber = RenderPhysics::params_from_spec(state.spec.fiber.as_ref()).map_err(at)?;
+    let fiber = RenderPhysics::params_from_spec(state.spec.fiber.as_ref()).map_err(|e| at(e.0))?;
     let d = state.light_dir;
     let spec = SceneSpec {
         hair: HairSpec {
@@ -284,11 +288,13 @@ pub fn rerender_region(
     photo: &Photo,
     r: usize,
     shading: &DualScattering,
-) -> Result<RegionRerender, String> {
+) -> Result<RegionRerender, RerenderError> {
     let t0 = Instant::now();
     let name = state.regions.get(r).map_or("?", |g| g.name.as_str());
-    let rect = region_rect(state, r)
-        .ok_or_else(|| format!("re-render of region \"{name}\": the region has no pixels"))?;
+    let rect = region_rect(state, r).ok_or_else(|| RerenderError::Region {
+        region: name.to_string(),
+        message: "the region has no pixels".into(),
+    })?;
     let area = rect[2] * rect[3];
     let s = if area > MAX_RENDER_PIXELS {
         (MAX_RENDER_PIXELS as f64 / area as f64).sqrt()
@@ -298,7 +304,7 @@ pub fn rerender_region(
     let width = ((rect[2] as f64 * s).floor() as usize).max(1);
     let height = ((rect[3] as f64 * s).floor() as usize).max(1);
     let sf = region_scene(state, r, rect, width, height)?;
-    let parts = sf.parts(&Overrides::default()).map_err(|e| e.0)?;
+    let parts = sf.parts(&Overrides::default())?;
     let mut geom = FiberGeometry::new();
     for s in &parts.model.strands {
         geom.push_strand(&s.points, &s.t_at_points(), s.radius);
@@ -384,7 +390,7 @@ pub fn rerender_regions(
     state: &FitState,
     photo: &Photo,
     shading: &DualScattering,
-) -> Result<Vec<RegionRerender>, String> {
+) -> Result<Vec<RegionRerender>, RerenderError> {
     use rayon::prelude::*;
     // The regions are independent and each render's setup (geometry, BVH, density grids) is
     // serial: rendering them in parallel keeps both cores busy. Same seeds, same images.

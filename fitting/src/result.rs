@@ -43,6 +43,7 @@
 //!
 //! `fiber` is optional for readers: results written before it was added lack it.
 use crate::compare::Quality;
+use crate::error::OutputError;
 use crate::fit::FitState;
 use melanin_physics::absorption::{sigma_a_rho, to_blender, to_pbrt, Melanin};
 use serde::Serialize;
@@ -409,18 +410,23 @@ pub fn to_json(state: &FitState, quality: &Quality) -> FitJson {
 }
 
 /// Writes the JSON atomically (a temporary file beside it, then rename).
-pub fn write_json(doc: &FitJson, path: &std::path::Path) -> Result<(), String> {
+pub fn write_json(doc: &FitJson, path: &std::path::Path) -> Result<(), OutputError> {
     write_json_atomic(path, doc)
 }
 
 /// Writes any serialisable value as pretty JSON, atomically (a temporary file beside it, then rename):
 /// the fit result, the regression and bench reports, the suite's scenes and specs.
-pub fn write_json_atomic(path: &std::path::Path, v: &impl Serialize) -> Result<(), String> {
-    let text = serde_json::to_string_pretty(v)
-        .map_err(|e| format!("cannot encode {}: {e}", path.display()))?
-        + "\n";
-    melanin_render::atomic_file::write_bytes(path, text.as_bytes())
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+pub fn write_json_atomic(path: &std::path::Path, v: &impl Serialize) -> Result<(), OutputError> {
+    let text = serde_json::to_string_pretty(v).map_err(|error| OutputError::Encode {
+        path: path.to_path_buf(),
+        error,
+    })? + "\n";
+    melanin_render::atomic_file::write_bytes(path, text.as_bytes()).map_err(|error| {
+        OutputError::Io {
+            path: path.to_path_buf(),
+            error,
+        }
+    })
 }
 
 #[cfg(test)]

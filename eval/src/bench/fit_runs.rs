@@ -90,7 +90,7 @@ pub(super) fn run_fit_setting(v: &FSet, repeats: usize) -> FitRun {
                     None,
                 )),
                 Some(o) => {
-                    let planned = PlannedFit::new(&spec, &photo, &physics, o)?;
+                    let planned = PlannedFit::new(&spec, &photo, &physics, o).map_err(|e| e.0)?;
                     let mut st = run_fit(
                         planned.spec(),
                         &photo,

@@ -216,4 +216,5 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
         &image::DynamicImage::ImageRgb8(img),
         image::ImageFormat::Png,
     )
+    .map_err(String::from)
 }

@@ -150,5 +150,5 @@ pub fn read_report(path: &Path) -> Result<BenchReport, String> {
 
 /// Writes the report atomically.
 pub fn write_report(rep: &BenchReport, path: &Path) -> Result<(), String> {
-    regress::write_json_atomic(path, rep)
+    regress::write_json_atomic(path, rep).map_err(String::from)
 }

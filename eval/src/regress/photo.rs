@@ -189,8 +189,10 @@ pub(super) fn write_photo(
         }
     };
     match case.format {
-        Format::Png => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::Png),
-        Format::Exr => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::OpenExr),
+        Format::Png => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::Png)
+            .map_err(String::from),
+        Format::Exr => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::OpenExr)
+            .map_err(String::from),
         Format::Jpeg(q) => melanin_render::atomic_file::replace_with(path, |tmp| {
             let f = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
             let mut wr = std::io::BufWriter::new(f);

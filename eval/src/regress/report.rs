@@ -91,7 +91,7 @@ pub use melanin_fitting::result::write_json_atomic;
 
 /// Writes a suite report (JSON) atomically.
 pub fn write_report(report: &SuiteReport, path: &Path) -> Result<(), String> {
-    write_json_atomic(path, report)
+    write_json_atomic(path, report).map_err(String::from)
 }
 
 /// The rows of the suite table: one per knot of each region (true and fitted values with std),

@@ -121,6 +121,7 @@ pub(super) fn write_scalp_texture(path: &Path) -> Result<(), String> {
         &image::DynamicImage::ImageRgb8(img),
         image::ImageFormat::Png,
     )
+    .map_err(String::from)
 }
 
 pub(super) fn render_scene(path: &Path) -> Result<(SceneFile, RenderOutput), String> {

@@ -73,16 +73,17 @@ impl Target {
 }
 
 impl std::str::FromStr for Target {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Target, String> {
+    type Err = ExportError;
+    /// A name of [`Target::NAMES`]; any other is [`ExportError::Input`].
+    fn from_str(s: &str) -> Result<Target, ExportError> {
         match s {
             "blender" => Ok(Target::Blender),
             "pbrt" => Ok(Target::Pbrt),
             "mitsuba" => Ok(Target::Mitsuba),
-            other => Err(format!(
+            other => Err(ExportError::Input(format!(
                 "--to {other}: not an export target (valid: {})",
                 Target::NAMES.join(", ")
-            )),
+            ))),
         }
     }
 }

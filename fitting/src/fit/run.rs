@@ -66,8 +66,8 @@ pub fn run_fit_with(
         Exposure::Value(e) => ExposureModel::Fixed(*e),
         Exposure::Auto => ExposureModel::Auto,
         Exposure::Chart(c) => {
-            let cal =
-                crate::chart::calibrate(photo, c, |v| photo.code_of(v)).map_err(FitError::Input)?;
+            let cal = crate::chart::calibrate(photo, c, |v| photo.code_of(v))
+                .map_err(|e| FitError::Input(e.0))?;
             warnings.extend(cal.warnings.iter().cloned());
             // The chart's value of albedo 1 per channel is a white card's reading.
             let mean = cal.gains;

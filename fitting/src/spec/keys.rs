@@ -219,10 +219,10 @@ pub(super) fn fixed_or_fit(key: &str, v: &Value, max: f64) -> Result<Option<f64>
 }
 
 /// Parses "#rrggbb" (or "rrggbb").
-pub fn parse_color(s: &str) -> Result<[u8; 3], String> {
+pub fn parse_color(s: &str) -> Result<[u8; 3], SpecError> {
     let h = s.strip_prefix('#').unwrap_or(s);
     if h.len() != 6 || !h.chars().all(|c| c.is_ascii_hexdigit()) {
-        return Err(format!("\"{s}\" is not a colour #rrggbb"));
+        return err(format!("\"{s}\" is not a colour #rrggbb"));
     }
     let b = |i: usize| u8::from_str_radix(&h[i..i + 2], 16).expect("checked hex");
     Ok([b(0), b(2), b(4)])
