@@ -3,6 +3,7 @@
 //! are exactly the Cycles pixels of a hair crop, against the mean linear RGB of that crop in the
 //! Cycles EXR (data/cycles/renders/CASE.exr). Used by `tests/cycles_match.rs` and the
 //! `cycles_crops` example.
+use crate::error::EvalError;
 use glam::DVec3;
 use melanin_render::camera::{Camera, Projection};
 use melanin_render::image_io::read_linear;
@@ -28,7 +29,7 @@ pub const CROPS: [(&str, &str, [u32; 4]); 4] = [
 
 /// The mean linear RGB of the rectangle `r` of the Cycles render of `case`, under the
 /// repository root `root`.
-pub fn cycles_mean(root: &Path, case: &str, r: [u32; 4]) -> Result<[f64; 3], String> {
+pub fn cycles_mean(root: &Path, case: &str, r: [u32; 4]) -> Result<[f64; 3], EvalError> {
     let img = read_linear(&root.join(format!("data/cycles/renders/{case}.exr")))?;
     Ok(img.mean_rect(r[0], r[1], r[0] + r[2], r[1] + r[3]))
 }
@@ -58,20 +59,21 @@ pub fn case_scene(
     mode: Mode,
     spp: u32,
     fiber: Option<&serde_json::Value>,
-) -> Result<(RenderScene, RenderSettings), String> {
+) -> Result<(RenderScene, RenderSettings), EvalError> {
     let path = root.join("data/cycles/scenes").join(format!("{case}.json"));
-    let mut sf = SceneFile::load(&path).map_err(|e| e.to_string())?;
+    let mut sf = SceneFile::load(&path)?;
     if let Some(f) = fiber {
-        let mut v = serde_json::to_value(&sf.spec).map_err(|e| e.to_string())?;
+        let mut v = serde_json::to_value(&sf.spec).map_err(|e| EvalError::Render(e.to_string()))?;
         v["fiber"] = f.clone();
-        sf.spec = serde_json::from_value(v).map_err(|e| format!("fiber {f}: {e}"))?;
+        sf.spec =
+            serde_json::from_value(v).map_err(|e| EvalError::Input(format!("fiber {f}: {e}")))?;
     }
     let o = Overrides {
         mode: Some(mode),
         spp: Some(spp),
         ..Overrides::default()
     };
-    let (scene, settings, _) = sf.build(&o).map_err(|e| format!("{case}: {e}"))?;
+    let (scene, settings, _) = sf.build(&o).map_err(|e| EvalError::from(e).context(case))?;
     Ok((scene, settings))
 }
 
@@ -80,7 +82,7 @@ pub fn render_crop(
     scene: &mut RenderScene,
     settings: &RenderSettings,
     r: [u32; 4],
-) -> Result<[f64; 3], String> {
+) -> Result<[f64; 3], EvalError> {
     scene.camera = crop_camera(r);
     let img = integrator::render(scene, settings, &|_, _| {})?.image;
     Ok(img.mean_rect(0, 0, r[2], r[3]))
@@ -109,7 +111,7 @@ pub fn compare_crops(
     mode: Mode,
     spp: u32,
     fiber: Option<&serde_json::Value>,
-) -> Result<Vec<CropMeans>, String> {
+) -> Result<Vec<CropMeans>, EvalError> {
     let mut out = Vec::new();
     for case in CASES {
         let (mut scene, settings) = case_scene(root, case, mode, spp, fiber)?;

@@ -10,4 +10,5 @@
 
 pub mod bench;
 pub mod cycles;
+pub mod error;
 pub mod regress;

@@ -65,14 +65,14 @@ pub(super) struct FSet {
 
 pub(super) struct FitRun {
     pub(super) runs: Vec<f64>,
-    pub(super) state: Result<FitState, String>,
+    pub(super) state: Result<FitState, EvalError>,
     pub(super) plan_text: Option<String>,
     pub(super) detail: String,
 }
 
 pub(super) fn run_fit_setting(v: &FSet, repeats: usize) -> FitRun {
     let mut runs = Vec::new();
-    let mut last: Option<(Result<FitState, String>, Option<String>, String)> = None;
+    let mut last: Option<(Result<FitState, EvalError>, Option<String>, String)> = None;
     for _ in 0..repeats.max(1) {
         let t = Instant::now();
         let physics = RenderPhysics::with_resolution(
@@ -80,25 +80,23 @@ pub(super) fn run_fit_setting(v: &FSet, repeats: usize) -> FitRun {
             v.table,
         );
         let t_phys = t.elapsed().as_secs_f64();
-        let res = (|| -> Result<(FitState, Option<String>), String> {
-            let spec = FitSpec::from_file(&v.spec, Some(&v.photo)).map_err(|e| e.to_string())?;
-            let photo = Photo::open(&v.photo).map_err(|e| e.to_string())?;
+        let res = (|| -> Result<(FitState, Option<String>), EvalError> {
+            let spec = FitSpec::from_file(&v.spec, Some(&v.photo))?;
+            let photo = Photo::open(&v.photo)?;
             match &v.plan {
                 None => Ok((
-                    run_fit(&spec, &photo, &physics, v.config, &mut |_| {})
-                        .map_err(|e| e.to_string())?,
+                    run_fit(&spec, &photo, &physics, v.config, &mut |_| {})?,
                     None,
                 )),
                 Some(o) => {
-                    let planned = PlannedFit::new(&spec, &photo, &physics, o).map_err(|e| e.0)?;
+                    let planned = PlannedFit::new(&spec, &photo, &physics, o)?;
                     let mut st = run_fit(
                         planned.spec(),
                         &photo,
                         planned.physics(),
                         v.config,
                         &mut |_| {},
-                    )
-                    .map_err(|e| e.to_string())?;
+                    )?;
                     planned.finish(&mut st);
                     Ok((st, Some(planned.plan.explain())))
                 }
@@ -155,8 +153,8 @@ pub(super) fn downsample_photo(
     spec: &serde_json::Value,
     f: usize,
     dir: &Path,
-) -> Result<(PathBuf, PathBuf), String> {
-    let p = Photo::open(photo).map_err(|e| e.to_string())?;
+) -> Result<(PathBuf, PathBuf), EvalError> {
+    let p = Photo::open(photo)?;
     let (w, h) = (p.width / f, p.height / f);
     let mut img = image::Rgb32FImage::new(w as u32, h as u32);
     for y in 0..h {

@@ -8,7 +8,7 @@ pub(super) fn bench_fit(
     root: &Path,
     progress: &mut dyn FnMut(&str),
     tally: &mut Tally,
-) -> Result<(), String> {
+) -> Result<(), EvalError> {
     let q = opts.quick;
     let reps = opts.repeats.max(1);
     let Tally {
@@ -22,7 +22,7 @@ pub(super) fn bench_fit(
         ..regress::cases(regress::Suite::Full)
             .into_iter()
             .find(|c| c.name == "ombre")
-            .ok_or("the suite has no ombre case")?
+            .ok_or_else(|| EvalError::Input("the suite has no ombre case".into()))?
     };
     let fit_case = if q {
         Case {
@@ -115,7 +115,7 @@ pub(super) fn bench_fit(
     let ref_run = results.next().expect("reference run");
     let ref_state = ref_run
         .state
-        .map_err(|e| format!("the reference fit failed: {e}"))?;
+        .map_err(|e| e.context("the reference fit failed"))?;
     rows.push(Row {
         side: "fit",
         scene: scene_name.clone(),
@@ -254,7 +254,7 @@ pub(super) fn bench_fit(
     );
     // A region with no usable pixel: a second region over a blown-out (clipped) patch.
     progress("fit skips: region with no pixels");
-    let p = Photo::open(&cp.photo_path).map_err(|e| e.to_string())?;
+    let p = Photo::open(&cp.photo_path)?;
     let mut img = image::RgbImage::new(p.width as u32, p.height as u32);
     for y in 0..p.height {
         for x in 0..p.width {

@@ -28,6 +28,7 @@
 //! share every camera sample; for fits the largest rho difference). Every skip is the switch a
 //! planned render uses ([`Term::switch_off`]; the direct TT and TRT lobes through
 //! `DualScattering::direct_lobes`).
+use crate::error::EvalError;
 use crate::regress::{self, Case, ExposureKind, Format, Hair};
 use melanin_fitting::fit::{run_fit, FitState};
 use melanin_fitting::photo::Photo;

@@ -21,14 +21,14 @@ pub(super) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
 
 /// The plot: one panel per side (render: mean Delta E00, fit: largest rho difference) against
 /// wall seconds, both logarithmic; every setting a labelled dot, the Pareto front a line.
-pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
+pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), EvalError> {
     use plotters::prelude::*;
     melanin_fitting::plot::register_font()?;
     let (w, h) = (1400u32, 700u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE)?;
         let (main, foot) = root.split_vertically(h - 60);
         let panels = main.split_evenly((1, 2));
         let mut crowded: Vec<String> = Vec::new();
@@ -81,8 +81,7 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                     (floor..y1 * 2.0)
                         .log_scale()
                         .with_key_points(log_ticks(floor, y1 * 2.0)),
-                )
-                .map_err(|e| e.to_string())?;
+                )?;
             chart
                 .configure_mesh()
                 .x_desc("wall seconds (median)")
@@ -104,20 +103,17 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                     }
                 })
                 .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                .draw()?;
             let mut front: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|r| r.pareto || r.reference)
                 .map(|r| (r.seconds, r.error.max(floor)))
                 .collect();
             front.sort_by(|a, b| a.0.total_cmp(&b.0));
-            chart
-                .draw_series(LineSeries::new(
-                    front,
-                    RGBColor(214, 39, 40).stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?;
+            chart.draw_series(LineSeries::new(
+                front,
+                RGBColor(214, 39, 40).stroke_width(2),
+            ))?;
             let colour = |f: &str| match f {
                 "reference" => RGBColor(0, 0, 0),
                 "default" => RGBColor(214, 39, 40),
@@ -147,9 +143,7 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
             for r in order {
                 let c = colour(r.family);
                 let p = (r.seconds, r.error.max(floor));
-                chart
-                    .draw_series(std::iter::once(Circle::new(p, 5, c.filled())))
-                    .map_err(|e| e.to_string())?;
+                chart.draw_series(std::iter::once(Circle::new(p, 5, c.filled())))?;
                 let label: String = if r.reference {
                     "reference".into()
                 } else {
@@ -181,11 +175,9 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                     Some((dx, dy)) => {
                         placed.push((px + dx, py + dy, px + dx + lw, py + dy + 12));
                         let font = ("sans-serif", 11).into_font().color(&c);
-                        chart
-                            .draw_series(std::iter::once(
-                                EmptyElement::at(p) + Text::new(label, (dx, dy), font),
-                            ))
-                            .map_err(|e| e.to_string())?;
+                        chart.draw_series(std::iter::once(
+                            EmptyElement::at(p) + Text::new(label, (dx, dy), font),
+                        ))?;
                     }
                     None => crowded.push(format!("{label} ({:.2} s, {:.3})", r.seconds, r.error)),
                 }
@@ -199,22 +191,20 @@ pub fn write_plot(rep: &BenchReport, path: &Path) -> Result<(), String> {
                 line,
                 (14, 30),
                 ("sans-serif", 12).into_font().color(&BLACK),
-            ))
-            .map_err(|e| e.to_string())?;
+            ))?;
         }
         foot.draw(&Text::new(
             "red line: Pareto front; errors of 0 (the reference) drawn at the bottom; times are medians of the repeats; the other scenes are in the table",
             (14, 10),
             ("sans-serif", 12).into_font().color(&BLACK),
-        ))
-        .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+        ))?;
+        root.present()?;
     }
-    let img = image::RgbImage::from_raw(w, h, buf).ok_or("plot buffer size")?;
-    melanin_fitting::photo::save_atomic(
+    let img = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| EvalError::Write("plot buffer size".into()))?;
+    Ok(melanin_fitting::photo::save_atomic(
         path,
         &image::DynamicImage::ImageRgb8(img),
         image::ImageFormat::Png,
-    )
-    .map_err(String::from)
+    )?)
 }

@@ -88,7 +88,7 @@ pub(super) fn run_render(
     size: u32,
     v: &RSet,
     bound: f64,
-) -> Result<RenderRun, String> {
+) -> Result<RenderRun, EvalError> {
     let ov = Overrides {
         mode: None,
         spp: Some(v.spp),
@@ -106,8 +106,7 @@ pub(super) fn run_render(
                 ..PlanOptions::default()
             },
             true,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         (
             p.built.scene,
             p.built.settings,
@@ -115,7 +114,7 @@ pub(super) fn run_render(
             p.built.info.strands,
         )
     } else {
-        let b = planner::build_scene(sf, &ov, v.cull, v.table).map_err(|e| e.to_string())?;
+        let b = planner::build_scene(sf, &ov, v.cull, v.table)?;
         (b.scene, b.settings, None, b.info.strands)
     };
     if v.grid {
@@ -160,7 +159,7 @@ pub(super) fn run_rounds(
     bound: f64,
     progress: &mut dyn FnMut(&str),
     label: &str,
-) -> Result<Rounds, String> {
+) -> Result<Rounds, EvalError> {
     let mut runs: Vec<Vec<f64>> = vec![Vec::new(); sets.len()];
     let mut cpus: Vec<Vec<f64>> = vec![Vec::new(); sets.len()];
     let mut last: Vec<Option<RenderRun>> = (0..sets.len()).map(|_| None).collect();
@@ -314,17 +313,25 @@ pub(super) fn bench_case(
 }
 
 /// Writes the scene of `case` in `dir` and loads it.
-pub(super) fn bench_scene(case: &Case, dir: &Path, data_dir: &Path) -> Result<SceneFile, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+pub(super) fn bench_scene(
+    case: &Case,
+    dir: &Path,
+    data_dir: &Path,
+) -> Result<SceneFile, EvalError> {
+    create_dir(dir)?;
     let scene = regress::scene_json_pub(case, data_dir)?;
     let p = dir.join("scene.json");
     regress::write_json_atomic(&p, &scene)?;
-    SceneFile::load(&p).map_err(|e| e.to_string())
+    Ok(SceneFile::load(&p)?)
 }
 
 /// A generated head seen through a narrow camera: most strands lie outside the view.
-pub(super) fn head_zoom_scene(dir: &Path, quick: bool, ambient: f64) -> Result<SceneFile, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+pub(super) fn head_zoom_scene(
+    dir: &Path,
+    quick: bool,
+    ambient: f64,
+) -> Result<SceneFile, EvalError> {
+    create_dir(dir)?;
     let size = if quick { 96 } else { 192 };
     let scene = serde_json::json!({
         "hair": {"head": {"seed": 5, "strands": if quick { 6000 } else { 20000 }, "points_per_strand": 32, "length": 160, "radius": 0.12}},
@@ -337,5 +344,11 @@ pub(super) fn head_zoom_scene(dir: &Path, quick: bool, ambient: f64) -> Result<S
     });
     let p = dir.join("scene.json");
     regress::write_json_atomic(&p, &scene)?;
-    SceneFile::load(&p).map_err(|e| e.to_string())
+    Ok(SceneFile::load(&p)?)
+}
+
+/// Creates `dir` and its parents.
+fn create_dir(dir: &Path) -> Result<(), EvalError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| EvalError::Write(format!("cannot create {}: {e}", dir.display())))
 }

@@ -8,7 +8,7 @@ pub(super) fn bench_render(
     root: &Path,
     progress: &mut dyn FnMut(&str),
     tally: &mut Tally,
-) -> Result<(), String> {
+) -> Result<(), EvalError> {
     let q = opts.quick;
     let reps = opts.repeats.max(1);
     let Tally {
@@ -213,8 +213,7 @@ pub(super) fn bench_render(
                 ..PlanOptions::default()
             },
             false,
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         plans.push((
             format!("render {} ({})", sc.name, sc.what),
             planned.plan.explain(),

@@ -131,24 +131,24 @@ pub(super) fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Erro
 }
 
 /// Reads a report written by [`write_report`] (to re-print its tables or re-draw its plot).
-pub fn read_report(path: &Path) -> Result<BenchReport, String> {
+pub fn read_report(path: &Path) -> Result<BenchReport, EvalError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        .map_err(|e| EvalError::Input(format!("cannot read {}: {e}", path.display())))?;
     // The report's static words borrow from the text: kept for the process (one file, once).
     let text: &'static str = Box::leak(text.into_boxed_str());
     let rep: BenchReport = serde_json::from_str(text)
-        .map_err(|e| format!("{}: not a {SCHEMA} report: {e}", path.display()))?;
+        .map_err(|e| EvalError::Input(format!("{}: not a {SCHEMA} report: {e}", path.display())))?;
     if rep.schema != SCHEMA {
-        return Err(format!(
+        return Err(EvalError::Input(format!(
             "{}: schema {:?}, expected {SCHEMA}",
             path.display(),
             rep.schema
-        ));
+        )));
     }
     Ok(rep)
 }
 
 /// Writes the report atomically.
-pub fn write_report(rep: &BenchReport, path: &Path) -> Result<(), String> {
-    regress::write_json_atomic(path, rep).map_err(String::from)
+pub fn write_report(rep: &BenchReport, path: &Path) -> Result<(), EvalError> {
+    Ok(regress::write_json_atomic(path, rep)?)
 }

@@ -41,7 +41,7 @@ pub(super) fn mark_pareto(rows: &mut [Row]) {
 pub fn run_bench(
     opts: &BenchOptions,
     progress: &mut dyn FnMut(&str),
-) -> Result<BenchReport, String> {
+) -> Result<BenchReport, EvalError> {
     let t0 = Instant::now();
     let (root, temporary) = match &opts.keep_dir {
         Some(d) => (d.clone(), false),
@@ -50,7 +50,8 @@ pub fn run_bench(
             true,
         ),
     };
-    std::fs::create_dir_all(&root).map_err(|e| format!("cannot create {}: {e}", root.display()))?;
+    std::fs::create_dir_all(&root)
+        .map_err(|e| EvalError::Write(format!("cannot create {}: {e}", root.display())))?;
     let r = bench_inner(opts, &root, progress);
     if temporary {
         let _ = std::fs::remove_dir_all(&root);
@@ -74,7 +75,7 @@ pub(super) fn bench_inner(
     opts: &BenchOptions,
     root: &Path,
     progress: &mut dyn FnMut(&str),
-) -> Result<BenchReport, String> {
+) -> Result<BenchReport, EvalError> {
     let q = opts.quick;
     let load0 = load_average();
     let reps = opts.repeats.max(1);

@@ -13,12 +13,15 @@ pub enum Suite {
 }
 
 impl std::str::FromStr for Suite {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Suite, String> {
+    type Err = EvalError;
+    /// "quick" or "full"; any other name is [`EvalError::Input`].
+    fn from_str(s: &str) -> Result<Suite, EvalError> {
         match s {
             "quick" => Ok(Suite::Quick),
             "full" => Ok(Suite::Full),
-            _ => Err(format!("suite must be \"quick\" or \"full\", got \"{s}\"")),
+            _ => Err(EvalError::Input(format!(
+                "suite must be \"quick\" or \"full\", got \"{s}\""
+            ))),
         }
     }
 }

@@ -32,6 +32,7 @@
 //! failing case is never given a looser tolerance: it fails, and its numbers are in the report.
 //! A case may carry a documented `expected_failure` (a stated, reviewed reason); such a case
 //! still runs and is reported, and does not fail the suite.
+use crate::error::EvalError;
 use melanin_fitting::compare;
 use melanin_fitting::fit::{run_fit, FitState, DARK_RHO_E};
 use melanin_fitting::objective::curve as knot_curve;

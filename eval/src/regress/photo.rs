@@ -44,7 +44,7 @@ pub(super) fn free_square(
     None
 }
 
-pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, String> {
+pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, EvalError> {
     let w = out.image.width as usize;
     let h = out.image.height as usize;
     let mut hair: Vec<f64> = out
@@ -56,7 +56,10 @@ pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, S
         .map(|(p, _)| p[0].max(p[1]).max(p[2]))
         .collect();
     if hair.len() < 100 {
-        return Err(format!("only {} hair pixels in the render", hair.len()));
+        return Err(EvalError::Render(format!(
+            "only {} hair pixels in the render",
+            hair.len()
+        )));
     }
     hair.sort_by(|a, b| a.total_cmp(b));
     let p99 = hair[(hair.len() as f64 * 0.99) as usize];
@@ -78,7 +81,10 @@ pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, S
                 }
             }
         }
-        Some(found.ok_or("no hair-free square for the grey card")?)
+        Some(
+            found
+                .ok_or_else(|| EvalError::Render("no hair-free square for the grey card".into()))?,
+        )
     } else {
         None
     };
@@ -88,8 +94,8 @@ pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, S
     if case.photo_like.is_some_and(|pl| pl.chart) {
         let p = (w.min(h) / 40).max(4);
         let side = 6 * (p + 1) + 1;
-        let [x0, y0, _, _] =
-            free_square(out, side, card).ok_or("no hair-free square for the colour chart")?;
+        let [x0, y0, _, _] = free_square(out, side, card)
+            .ok_or_else(|| EvalError::Render("no hair-free square for the colour chart".into()))?;
         for (k, (_, srgb8)) in melanin_fitting::chart::COLORCHECKER24.iter().enumerate() {
             // Classic order row by row (4 rows of 6); turned: classic column -> grid row.
             let (row, col) = (k % 6, k / 6);
@@ -125,7 +131,7 @@ pub(super) fn write_photo(
     out: &RenderOutput,
     plan: &PhotoPlan,
     path: &Path,
-) -> Result<(), String> {
+) -> Result<(), EvalError> {
     let w = out.image.width;
     let h = out.image.height;
     let mut rng = Rng::new(0x5eed_0000 + case.name.len() as u64 * 977 + case.size as u64);
@@ -189,10 +195,10 @@ pub(super) fn write_photo(
         }
     };
     match case.format {
-        Format::Png => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::Png)
-            .map_err(String::from),
-        Format::Exr => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::OpenExr)
-            .map_err(String::from),
+        Format::Png => melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::Png)?,
+        Format::Exr => {
+            melanin_fitting::photo::save_atomic(path, &img, image::ImageFormat::OpenExr)?
+        }
         Format::Jpeg(q) => melanin_render::atomic_file::replace_with(path, |tmp| {
             let f = std::fs::File::create(tmp).map_err(|e| e.to_string())?;
             let mut wr = std::io::BufWriter::new(f);
@@ -200,9 +206,9 @@ pub(super) fn write_photo(
                 .encode_image(&img)
                 .map_err(|e| e.to_string())?;
             std::io::Write::flush(&mut wr).map_err(|e| e.to_string())
-        })
-        .map_err(String::from),
+        })?,
     }
+    Ok(())
 }
 
 /// Pixel centroid of the region's hair pixels with t in [lo, hi].
@@ -226,7 +232,7 @@ pub(super) fn spec_regions(
     case: &Case,
     out: &RenderOutput,
     dir: &Path,
-) -> Result<Vec<Value>, String> {
+) -> Result<Vec<Value>, EvalError> {
     let w = out.image.width as usize;
     let h = out.image.height as usize;
     let mut regions = Vec::new();
@@ -254,10 +260,9 @@ pub(super) fn spec_regions(
     };
     let all_hair = inset_box(&|i: usize| out.region[i].is_some() && out.coverage[i] >= 0.5);
     for (r, reg) in case.regions.iter().enumerate() {
-        let root =
-            centroid(out, r, 0.0, 0.06).ok_or(format!("region {}: no root pixels", reg.name))?;
-        let tip =
-            centroid(out, r, 0.94, 1.0).ok_or(format!("region {}: no tip pixels", reg.name))?;
+        let missing = |what: &str| EvalError::Render(format!("region {}: no {what}", reg.name));
+        let root = centroid(out, r, 0.0, 0.06).ok_or_else(|| missing("root pixels"))?;
+        let tip = centroid(out, r, 0.94, 1.0).ok_or_else(|| missing("tip pixels"))?;
         let mut v = json!({"name": reg.name, "root": root, "tip": tip});
         let sel = |i: usize| out.region[i] == Some(r) && out.coverage[i] >= 0.5;
         // One region: a rectangle inside its pixels' bounding box, as a user would draw it.
@@ -265,7 +270,7 @@ pub(super) fn spec_regions(
         // bounding box (two_regions: half of the left box was right-region hair).
         match case.hair {
             Hair::Swatch { .. } if case.regions.len() == 1 => {
-                let b = inset_box(&sel).ok_or(format!("region {}: no pixels", reg.name))?;
+                let b = inset_box(&sel).ok_or_else(|| missing("pixels"))?;
                 v["rects"] = json!([b]);
             }
             _ => {

@@ -90,8 +90,8 @@ impl SuiteReport {
 pub use melanin_fitting::result::write_json_atomic;
 
 /// Writes a suite report (JSON) atomically.
-pub fn write_report(report: &SuiteReport, path: &Path) -> Result<(), String> {
-    write_json_atomic(path, report).map_err(String::from)
+pub fn write_report(report: &SuiteReport, path: &Path) -> Result<(), EvalError> {
+    Ok(write_json_atomic(path, report)?)
 }
 
 /// The rows of the suite table: one per knot of each region (true and fitted values with std),

@@ -29,17 +29,17 @@ pub fn run_suite(
     suite: Suite,
     opts: &RegressOptions,
     progress: &mut dyn FnMut(usize, usize, &CaseReport),
-) -> Result<SuiteReport, String> {
+) -> Result<SuiteReport, EvalError> {
     let t0 = Instant::now();
     let list: Vec<Case> = cases(suite)
         .into_iter()
         .filter(|c| opts.filter.as_deref().is_none_or(|f| c.name.contains(f)))
         .collect();
     if list.is_empty() {
-        return Err(format!(
+        return Err(EvalError::Input(format!(
             "no case of the {suite:?} suite matches {:?}",
             opts.filter.as_deref().unwrap_or("")
-        ));
+        )));
     }
     let (root, temporary) = match &opts.keep_dir {
         Some(d) => (d.clone(), false),
@@ -52,7 +52,8 @@ pub fn run_suite(
             true,
         ),
     };
-    std::fs::create_dir_all(&root).map_err(|e| format!("cannot create {}: {e}", root.display()))?;
+    std::fs::create_dir_all(&root)
+        .map_err(|e| EvalError::Write(format!("cannot create {}: {e}", root.display())))?;
     let tp = Instant::now();
     let physics = Arc::new(RenderPhysics::new(
         melanin_physics::fiber_config::FiberConfig::default(),
@@ -68,7 +69,7 @@ pub fn run_suite(
                 reports.push(r);
             }
             Err(e) => {
-                result = Err(format!("case {}: {e}", case.name));
+                result = Err(e.context(format_args!("case {}", case.name)));
                 break;
             }
         }
@@ -120,8 +121,9 @@ pub struct CasePhoto {
 }
 
 /// Renders a case and writes its photo and fit spec in `dir` (created).
-pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhoto, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhoto, EvalError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| EvalError::Write(format!("cannot create {}: {e}", dir.display())))?;
     let scene = scene_json(case, data_dir, &case.regions)?;
     if scene.get("scalp").is_some() {
         write_scalp_texture(&dir.join("scalp.png"))?;
@@ -201,7 +203,7 @@ pub fn run_case(
     dir: &Path,
     data_dir: &Path,
     physics: &Arc<RenderPhysics>,
-) -> Result<CaseReport, String> {
+) -> Result<CaseReport, EvalError> {
     let cp = prepare_case(case, dir, data_dir)?;
     let (sf, out, render_seconds, exposure_true, spec_path) = (
         &cp.scene,
@@ -213,9 +215,9 @@ pub fn run_case(
     let l = glam::DVec3::from_array(case.light).normalize();
     // The fitter refusing the spec or the photo is a failed case, not a broken suite.
     let fitted = FitSpec::from_file(spec_path, None)
-        .map_err(|e| e.to_string())
+        .map_err(EvalError::from)
         .and_then(|spec| {
-            let photo = melanin_fitting::fit::open_photo(&spec).map_err(|e| e.to_string())?;
+            let photo = melanin_fitting::fit::open_photo(&spec)?;
             let state = fit_with_deadline(spec, photo.clone(), physics.clone(), FIT_TIMEOUT)?;
             Ok((photo, state))
         });
@@ -306,7 +308,7 @@ pub(super) fn fit_with_deadline(
     photo: Photo,
     physics: Arc<RenderPhysics>,
     timeout: f64,
-) -> Result<FitState, String> {
+) -> Result<FitState, EvalError> {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let r = run_fit(
@@ -316,15 +318,17 @@ pub(super) fn fit_with_deadline(
             SurrogateConfig::default(),
             &mut |_| {},
         )
-        .map_err(|e| e.to_string());
+        .map_err(EvalError::from);
         let _ = tx.send(r);
     });
     match rx.recv_timeout(std::time::Duration::from_secs_f64(timeout)) {
         Ok(r) => r,
-        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Err(format!(
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Err(EvalError::Fit(format!(
             "the fit did not finish within {timeout:.0} s (abandoned)"
-        )),
-        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => Err("the fit panicked".into()),
+        ))),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            Err(EvalError::Fit("the fit panicked".into()))
+        }
     }
 }
 
@@ -365,7 +369,7 @@ pub(super) fn rerender_delta_e(
     state: &FitState,
     truth: &RenderOutput,
     gain: f64,
-) -> Result<f64, String> {
+) -> Result<f64, EvalError> {
     let mut sf2 = sf.clone();
     let _ = sf2.apply_fit(&fitted_melanin(state));
     let out = render_file(&sf2)?;

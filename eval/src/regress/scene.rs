@@ -14,7 +14,7 @@ pub(super) fn scene_json(
     case: &Case,
     data_dir: &Path,
     full_melanin: &[RegionMelanin],
-) -> Result<Value, String> {
+) -> Result<Value, EvalError> {
     let (hair, camera, scalp) = match &case.hair {
         Hair::Swatch { strands, seed } => (
             json!({"swatch": {"seed": seed, "strands": strands, "points_per_strand": 49}}),
@@ -28,14 +28,15 @@ pub(super) fn scene_json(
         Hair::Ponytail => {
             let p = data_dir.join("tressfx_ponytail").join("ponytail.tfxproj");
             if !p.is_file() {
-                return Err(format!(
+                return Err(EvalError::Input(format!(
                     "{} not found (give the data folder with --data)",
                     p.display()
-                ));
+                )));
             }
-            let abs = std::fs::canonicalize(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+            let abs = std::fs::canonicalize(&p)
+                .map_err(|e| EvalError::Input(format!("{}: {e}", p.display())))?;
             if case.regions.len() != 1 {
-                return Err("the ponytail case has one region".into());
+                return Err(EvalError::Input("the ponytail case has one region".into()));
             }
             (
                 json!({"file": abs}),
@@ -45,7 +46,7 @@ pub(super) fn scene_json(
         }
     };
     let cam_spec: melanin_render::camera::CameraSpec =
-        serde_json::from_value(camera.clone()).map_err(|e| e.to_string())?;
+        serde_json::from_value(camera.clone()).map_err(|e| EvalError::Render(e.to_string()))?;
     let cam = cam_spec.to_camera(case.size, case.size)?;
     let l = glam::DVec3::from_array(case.light).normalize();
     let world = cam.right * l.x + cam.up * l.y + cam.back * l.z;
@@ -59,7 +60,7 @@ pub(super) fn scene_json(
     }
     let mut scene = json!({
         "hair": hair,
-        "regions": serde_json::to_value(full_melanin).map_err(|e| e.to_string())?,
+        "regions": serde_json::to_value(full_melanin).map_err(|e| EvalError::Render(e.to_string()))?,
         "jitter_seed": 7,
         "camera": camera,
         "lights": lights,
@@ -102,12 +103,12 @@ pub(super) fn lambert_radiance(case: &Case, albedo: f64) -> f64 {
 }
 
 /// The scene-file JSON of a case (what `prepare_case` writes as scene.json).
-pub fn scene_json_pub(case: &Case, data_dir: &Path) -> Result<Value, String> {
+pub fn scene_json_pub(case: &Case, data_dir: &Path) -> Result<Value, EvalError> {
     scene_json(case, data_dir, &case.regions)
 }
 
 /// A left | right scalp texture for the swatch's planar UVs (u along the root line).
-pub(super) fn write_scalp_texture(path: &Path) -> Result<(), String> {
+pub(super) fn write_scalp_texture(path: &Path) -> Result<(), EvalError> {
     let mut img = image::RgbImage::new(64, 4);
     for (x, _, p) in img.enumerate_pixels_mut() {
         *p = if x < 32 {
@@ -116,21 +117,20 @@ pub(super) fn write_scalp_texture(path: &Path) -> Result<(), String> {
             image::Rgb([0, 0, 255])
         };
     }
-    melanin_fitting::photo::save_atomic(
+    Ok(melanin_fitting::photo::save_atomic(
         path,
         &image::DynamicImage::ImageRgb8(img),
         image::ImageFormat::Png,
-    )
-    .map_err(String::from)
+    )?)
 }
 
-pub(super) fn render_scene(path: &Path) -> Result<(SceneFile, RenderOutput), String> {
-    let sf = SceneFile::load(path).map_err(|e| e.to_string())?;
+pub(super) fn render_scene(path: &Path) -> Result<(SceneFile, RenderOutput), EvalError> {
+    let sf = SceneFile::load(path)?;
     let out = render_file(&sf)?;
     Ok((sf, out))
 }
 
-pub(super) fn render_file(sf: &SceneFile) -> Result<RenderOutput, String> {
-    let (scene, settings, _) = sf.build(&Overrides::default()).map_err(|e| e.to_string())?;
+pub(super) fn render_file(sf: &SceneFile) -> Result<RenderOutput, EvalError> {
+    let (scene, settings, _) = sf.build(&Overrides::default())?;
     Ok(integrator::render(&scene, &settings, &|_, _| {})?)
 }
