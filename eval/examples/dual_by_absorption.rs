@@ -27,7 +27,8 @@ const PAIRS: [(f64, f64); 5] = [
 ];
 
 fn crop(mode: Mode, spp: u32, rho: (f64, f64), root: &Path) -> Result<[f64; 3], String> {
-    let (mut scene, settings) = case_scene(root, "light_blonde", mode, spp, None)?;
+    let (mut scene, settings) =
+        case_scene(root, "light_blonde", mode, spp, None).map_err(|e| e.to_string())?;
     // The same scene file with the region's melanin replaced.
     let path = root.join("data/cycles/scenes/light_blonde.json");
     let sf = SceneFile::load(&path).map_err(|e| e.to_string())?;
@@ -44,7 +45,7 @@ fn crop(mode: Mode, spp: u32, rho: (f64, f64), root: &Path) -> Result<[f64; 3], 
     let (s2, _, _) = sf2.build(&o).map_err(|e| e.to_string())?;
     scene.absorption = s2.absorption;
     scene.ambient = [0.0; 3];
-    render_crop(&mut scene, &settings, CROP)
+    render_crop(&mut scene, &settings, CROP).map_err(|e| e.to_string())
 }
 
 fn main() {

@@ -19,9 +19,9 @@
 //! * **Light.** A directional light of unit irradiance from the fitted direction and a uniform
 //!   environment of radiance W / E (the fitted ambient); a pixel is exposure_c x radiance_c,
 //!   the fitter's convention, so the re-render is in the photo's linear units (white = 1).
-//! * **What the pixel model has and the render does not.** The fitted scale of the R lobe
-//!   (`specular`) is not applied: the renderer draws the fibre model's own R lobe. The
-//!   renderer's environment reaches the swatch from behind too (through its layers), where the
+//! * **R lobe.** The fitted scale of the R lobe (`specular`) scales the direct single
+//!   scattering's R lobe, as in the pixel model ([`DualScattering::direct_r_scale`]).
+//! * **What the pixel model has and the render does not.** The renderer's environment reaches the swatch from behind too (through its layers), where the
 //!   pixel model's default assumes a head behind the hair. Strands carry the fitted mean curves
 //!   without per-strand jitter.
 //! * **Cost.** [`SPP`] samples per pixel, at most [`MAX_RENDER_PIXELS`] pixels (larger regions
@@ -316,7 +316,10 @@ pub fn rerender_region(
         lights: parts.lights,
         ambient: parts.ambient,
         background: parts.background,
-        shading: shading.clone(),
+        shading: DualScattering {
+            direct_r_scale: state.physical.specular,
+            ..shading.clone()
+        },
         absorption: Box::new(parts.melanin),
     };
     let out = integrator::render(&scene, &parts.settings, &|_, _| {})?;

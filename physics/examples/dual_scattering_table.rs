@@ -157,6 +157,7 @@ fn main() {
         d_f: 0.7,
         d_b: 0.7,
         direct_lobes: [true; 3],
+        direct_r_scale: 1.0,
     };
     let calls = 200_000;
     let mut acc = 0.0;

@@ -7,6 +7,7 @@
 //! Measured figures are printed with `-- --nocapture`; the build time and the interpolation
 //! error of the default table are reproduced by
 //! `cargo run --release -p melanin-physics --example dual_scattering_table`.
+use glam::DVec3;
 use melanin_physics::absorption::sigma_a_rho;
 use melanin_physics::dual_scattering::*;
 use melanin_physics::fiber::FiberParams;
@@ -1009,5 +1010,79 @@ fn shading_with_a_given_single_scattering() {
                 more[c]
             );
         }
+    }
+}
+
+/// The direct R-lobe scale acts on the direct single scattering's R lobe alone: radiance is
+/// affine in the scale (the R lobe times the scale, plus everything else), scale 0 is the
+/// radiance without the direct R lobe (never brighter, and at least the same light minus the
+/// whole direct single scattering), and the default 1 is the unscaled model bit for bit.
+#[test]
+fn direct_r_scale_scales_the_direct_r_lobe_only() {
+    let base = dual();
+    let with = |scale: f64| DualScattering {
+        direct_r_scale: scale,
+        ..base.clone()
+    };
+    let (zero, half, one) = (with(0.0), with(0.5), with(1.0));
+    let mut rng = Lcg(17);
+    let unit = |rng: &mut Lcg| {
+        let z = 2.0 * rng.next() - 1.0;
+        let a = TAU * rng.next();
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        DVec3::new(r * a.cos(), r * a.sin(), z)
+    };
+    for _ in 0..200 {
+        let (wi, wo) = (unit(&mut rng), unit(&mut rng));
+        let sigma = [0.2, 0.8, 3.0].map(|s| s * 3.0 * rng.next());
+        for n in [0.0, 0.5, 2.0] {
+            let l0 = zero.shade_rgb(wi, wo, DVec3::Y, sigma, n);
+            let lh = half.shade_rgb(wi, wo, DVec3::Y, sigma, n);
+            let l1 = one.shade_rgb(wi, wo, DVec3::Y, sigma, n);
+            assert_eq!(l1, base.shade_rgb(wi, wo, DVec3::Y, sigma, n));
+            for c in 0..3 {
+                assert!(l0[c] <= l1[c] + 1e-12, "{l0:?} {l1:?}");
+                assert!((lh[c] - 0.5 * (l0[c] + l1[c])).abs() <= 1e-9 * (1.0 + l1[c]));
+            }
+            // Past one fibre there is no direct light, so nothing to scale.
+            if n >= 1.0 {
+                assert_eq!(l0, l1);
+            }
+        }
+    }
+}
+
+/// The surface pair (two surface reflections, R then R) is colourless: for unshadowed light the
+/// same at every sigma_a; finite and >= 0 at every pair of directions, largest for light that reaches x
+/// unattenuated, and gone with d_b = 0 (the planner's backscatter skip).
+#[test]
+fn surface_pair_is_colourless_non_negative_and_follows_d_b() {
+    let ds = dual();
+    let no_back = DualScattering {
+        d_b: 0.0,
+        ..ds.clone()
+    };
+    let mut rng = Lcg(29);
+    for _ in 0..500 {
+        let a = FiberAngles {
+            theta_i: (rng.next() - 0.5) * PI,
+            theta_r: (rng.next() - 0.5) * PI,
+            phi: (rng.next() - 0.5) * TAU,
+        };
+        for n in [0.0, 0.3, 1.0, 4.0] {
+            let p0 = ds.terms(&a, 0.0, n).surface_pair;
+            assert!(p0.is_finite() && p0 >= 0.0, "{a:?} n {n}: {p0}");
+            // Unshadowed (n = 0) its weight is D = 1 whatever the absorption; through fibres
+            // it carries their transmittance, which is the channel's.
+            if n == 0.0 {
+                for s in [0.1, 1.0, 30.0, 1e3] {
+                    assert_eq!(ds.terms(&a, s, n).surface_pair, p0);
+                }
+            }
+            assert_eq!(no_back.terms(&a, 0.3, n).surface_pair, 0.0);
+        }
+        // Crossing fibres only dims the pair's light.
+        let lit = ds.terms(&a, 0.5, 0.0).surface_pair;
+        assert!(ds.terms(&a, 0.5, 3.0).surface_pair <= lit + 1e-15);
     }
 }

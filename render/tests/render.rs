@@ -333,11 +333,11 @@ fn dual_vs_path(
 /// side, which other fibres shadow less); the multiple scattering of `dual` is far-field.
 const DUAL_VS_PATH: [(&str, &str, f64, f64, f64, f64); 6] = [
     ("blonde", "marschner", 0.07, 0.06, 1.5, 1.5),
-    ("brown", "marschner", 0.2, 0.1, 1.2, 1.5),
-    ("black", "marschner", 0.5, 0.05, 1.0, 1.0),
-    ("blonde", "chiang", 0.07, 0.06, 1.0, 1.8),
-    ("brown", "chiang", 0.2, 0.1, 1.2, 1.5),
-    ("black", "chiang", 0.5, 0.05, 1.0, 1.2),
+    ("brown", "marschner", 0.2, 0.1, 0.8, 1.5),
+    ("black", "marschner", 0.5, 0.05, 0.6, 1.0),
+    ("blonde", "chiang", 0.07, 0.06, 0.8, 1.8),
+    ("brown", "chiang", 0.2, 0.1, 0.8, 1.5),
+    ("black", "chiang", 0.5, 0.05, 0.5, 1.2),
 ];
 
 #[test]

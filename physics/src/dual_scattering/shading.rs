@@ -81,6 +81,11 @@ pub struct DualScattering {
     /// Marschner model directly: it shows single scattering unsimplified) and `path` mode ignore
     /// it, and the planner skips lobes only in `dual` mode.
     pub direct_lobes: [bool; 3],
+    /// The scale of the R lobe in the direct single scattering (default 1: the model's own R
+    /// lobe). The fitter's re-render sets it to the fitted R-lobe scale (`specular` of
+    /// FIT.json), which its pixel model applies to the directly lit points' R lobe alone; the
+    /// multiple scattering and the environment keep the model's R.
+    pub direct_r_scale: f64,
 }
 
 impl DualScattering {
@@ -99,6 +104,7 @@ impl DualScattering {
             d_f: DENSITY_FORWARD,
             d_b: DENSITY_BACK,
             direct_lobes: [true; 3],
+            direct_r_scale: 1.0,
         }
     }
 
@@ -138,7 +144,7 @@ impl DualScattering {
     ) -> Option<[f64; 3]> {
         (n_fibres.is_nan() || n_fibres < 1.0).then(|| {
             let d = self.model.lobes_rgb_masked(a, sigma_a, self.direct_lobes);
-            [0, 1, 2].map(|c| d[0][c] + d[1][c] + d[2][c])
+            [0, 1, 2].map(|c| self.direct_r_scale * d[0][c] + d[1][c] + d[2][c])
         })
     }
 
@@ -302,8 +308,17 @@ impl DualScattering {
             sigma_f_sq: fw.sigma_f_sq,
         };
         if all || fw.direct_fraction > 0.0 {
-            let fs = single
-                .unwrap_or_else(|| self.model.eval_masked(&angles, sigma_a, self.direct_lobes));
+            let fs = single.unwrap_or_else(|| {
+                let fs = self.model.eval_masked(&angles, sigma_a, self.direct_lobes);
+                if self.direct_r_scale == 1.0 || !self.direct_lobes[0] {
+                    fs
+                } else {
+                    let r = self
+                        .model
+                        .eval_masked(&angles, sigma_a, [true, false, false]);
+                    fs + (self.direct_r_scale - 1.0) * r
+                }
+            });
             t.direct_single = fw.direct_fraction * fs * cos_i;
             t.direct_back = fw.direct_fraction * self.d_b * f_back(&b, ti, tr, 0.0) * cos_i;
         }

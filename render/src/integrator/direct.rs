@@ -393,11 +393,18 @@ fn direct_single(
     sp: &ScatterPoint,
 ) -> [f64; 3] {
     let model = &scene.shading.model;
-    if settings.mode == Mode::Single {
+    let s = if settings.mode == Mode::Single {
         model.eval_at(wi, sp)
     } else {
         model.eval_at_masked(wi, sp, scene.shading.direct_lobes)
+    };
+    let scale = scene.shading.direct_r_scale;
+    if scale == 1.0 || (settings.mode != Mode::Single && !scene.shading.direct_lobes[0]) {
+        return s;
     }
+    // The R lobe rescaled (the fitter's re-render of a fitted R-lobe scale).
+    let r = model.eval_at_masked(wi, sp, [true, false, false]);
+    [0, 1, 2].map(|c| s[c] + (scale - 1.0) * r[c])
 }
 
 fn scatter_point(u: DVec3, wo: DVec3, h: Option<f64>, sigma: [f64; 3]) -> ScatterPoint {
