@@ -112,7 +112,9 @@ impl DualScattering {
     /// channel of absorption `sigma_a` (per unit radius), i.e. the factor of E in L, with
     /// `n_fibres` (real, >= 0) fibres crossed between x and the light. 1/sr.
     pub fn shade(&self, a: &FiberAngles, sigma_a: f64, n_fibres: f64) -> f64 {
-        self.terms_with(a, sigma_a, n_fibres, None, false).total()
+        let pair = self.pair_lobe_at(a);
+        self.terms_with(a, sigma_a, n_fibres, None, pair, false)
+            .total()
     }
 
     /// [`DualScattering::shade`] for three channels, from directions (light `wi`, view `wo`,
@@ -127,8 +129,9 @@ impl DualScattering {
     ) -> [f64; 3] {
         let a = FiberAngles::from_directions(wi, wo, tangent);
         let direct = self.direct_single_rgb(&a, sigma_a, n_fibres);
+        let pair = self.pair_lobe_at(&a);
         [0, 1, 2].map(|c| {
-            self.terms_with(&a, sigma_a[c], n_fibres, direct.map(|d| d[c]), false)
+            self.terms_with(&a, sigma_a[c], n_fibres, direct.map(|d| d[c]), pair, false)
                 .total()
         })
     }
@@ -164,8 +167,9 @@ impl DualScattering {
         single: [f64; 3],
     ) -> [f64; 3] {
         let a = FiberAngles::from_directions(wi, wo, tangent);
+        let pair = self.pair_lobe_at(&a);
         [0, 1, 2].map(|c| {
-            self.terms_with(&a, sigma_a[c], n_fibres, Some(single[c]), false)
+            self.terms_with(&a, sigma_a[c], n_fibres, Some(single[c]), pair, false)
                 .total()
         })
     }
@@ -187,7 +191,8 @@ impl DualScattering {
         let a = FiberAngles::from_directions(wi, wo, tangent);
         let single = single.or_else(|| self.direct_single_rgb(&a, sigma_a, n_fibres));
         [0, 1, 2].map(|c| {
-            self.terms_with(&a, sigma_a[c], n_fibres, single.map(|s| s[c]), false)
+            // No surface pair: the environment's shading leaves it out.
+            self.terms_with(&a, sigma_a[c], n_fibres, single.map(|s| s[c]), None, false)
                 .total_with_back_share(back_share)
         })
     }
@@ -195,7 +200,7 @@ impl DualScattering {
     /// The five parts of [`DualScattering::shade`] (and D, T_f, sigma_f^2) for the tests, the
     /// planner and the fitter; `total()` equals `shade`.
     pub fn terms(&self, a: &FiberAngles, sigma_a: f64, n_fibres: f64) -> ShadingTerms {
-        self.terms_with(a, sigma_a, n_fibres, None, true)
+        self.terms_with(a, sigma_a, n_fibres, None, self.pair_lobe_at(a), true)
     }
 
     /// How many fibres toward the light need counting at light inclination `theta_i` (rad)
@@ -276,7 +281,8 @@ impl DualScattering {
         s * self.model.geometry_factor(ti, tr)
     }
 
-    /// The shading terms; `single` is S(a, sigma_a) when the caller has it already. With
+    /// The shading terms; `single` is S(a, sigma_a) when the caller has it already, `pair`
+    /// f_pair ([`DualScattering::surface_pair_lobe`]; None leaves the surface pair at 0). With
     /// `all` false, parts whose weight is zero are skipped (left at 0).
     fn terms_with(
         &self,
@@ -284,6 +290,7 @@ impl DualScattering {
         sigma_a: f64,
         n_fibres: f64,
         single: Option<f64>,
+        pair: Option<f64>,
         all: bool,
     ) -> ShadingTerms {
         let ti = clamp_theta(a.theta_i);
@@ -330,24 +337,29 @@ impl DualScattering {
                 w * self.single_scatter_spread(&angles, sigma_a, fw.sigma_f_sq) * cos_i;
             t.scattered_back = w * self.d_b * f_back(&b, ti, tr, fw.sigma_f_sq) * cos_i;
         }
-        let pair_weight = (fw.direct_fraction + w) * self.d_b * SURFACE_PAIR_SHARE;
-        if all || pair_weight > 0.0 {
-            t.surface_pair = pair_weight * self.surface_pair_lobe(ti, tr) * cos_i;
+        if let Some(lobe) = pair {
+            let pair_weight = (fw.direct_fraction + w) * self.d_b * SURFACE_PAIR_SHARE;
+            t.surface_pair = pair_weight * lobe * cos_i;
         }
         t
     }
 }
 
 impl DualScattering {
-    /// f_pair (1/sr): [`f_back`] of the sigma_a -> infinity limit (the table's last column,
-    /// where only the surface reflection R is left) with the energy a_b a_f of that limit, at
-    /// light inclination `theta_i` and view inclination `theta_r` (clamped). Independent of
-    /// sigma_a and of phi.
+    /// [`DualScattering::surface_pair_lobe`] at the clamped inclinations of `a`; None where
+    /// the pair has no weight (d_b = 0), so that it is not evaluated.
+    fn pair_lobe_at(&self, a: &FiberAngles) -> Option<f64> {
+        (self.d_b > 0.0)
+            .then(|| self.surface_pair_lobe(clamp_theta(a.theta_i), clamp_theta(a.theta_r)))
+    }
+
+    /// f_pair (1/sr): [`f_back`] of the sigma_a -> infinity limit, where only the surface
+    /// reflection R is left, with the energy a_b a_f of that limit
+    /// ([`DualScatteringTable::surface_pair`]), at light inclination `theta_i` and view
+    /// inclination `theta_r` (clamped). Independent of sigma_a, of phi and of d_b.
     pub fn surface_pair_lobe(&self, theta_i: f64, theta_r: f64) -> f64 {
-        let av = self.table.averages(theta_i, f64::INFINITY);
-        let mut b = av.backscatter(self.d_b);
-        b.a_b = av.a_b * av.a_f;
-        f_back(&b, theta_i, theta_r, 0.0)
+        let (ti, tr) = (clamp_theta(theta_i), clamp_theta(theta_r));
+        f_back(&self.table.surface_pair(ti), ti, tr, 0.0)
     }
 }
 

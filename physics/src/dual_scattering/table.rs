@@ -30,6 +30,9 @@ pub struct DualScatteringTable {
     beta: [f64; MAX_LOBES],
     /// The lobe slot ([`FiberModel::lobe_slot`]) of each lobe; `usize::MAX` beyond the count.
     slots: [usize; MAX_LOBES],
+    /// Per theta row: the surface pair's energy a_b a_f, shift Delta_b and spread sigma_b at
+    /// sigma_a -> infinity ([`DualScatteringTable::surface_pair`]).
+    pair: Vec<[f64; 3]>,
 }
 
 /// Cell index and fraction of `x` on `n` uniform nodes over [lo, hi]; NaN gives cell 0 with a
@@ -205,7 +208,7 @@ impl DualScatteringTable {
                 }
             }
         }
-        DualScatteringTable {
+        let mut table = DualScatteringTable {
             res,
             s_max,
             values,
@@ -215,6 +218,31 @@ impl DualScatteringTable {
             alpha,
             beta,
             slots,
+            pair: Vec::new(),
+        };
+        table.pair = (0..res.n_theta)
+            .map(|i| {
+                let theta = -FRAC_PI_2 + PI * i as f64 / (res.n_theta - 1) as f64;
+                let av = table.averages(theta, f64::INFINITY);
+                let b = av.backscatter(DENSITY_BACK);
+                [av.a_b * av.a_f, b.delta_b, b.sigma_b]
+            })
+            .collect();
+        table
+    }
+
+    /// The surface pair's lobe at light inclination `theta` (rad, clamped to [-pi/2, pi/2]):
+    /// [`Averages::backscatter`] of the sigma_a -> infinity limit (only R left; spread at
+    /// [`DENSITY_BACK`]) with the energy a_b a_f of that limit, tabulated per row and linear
+    /// between rows.
+    pub fn surface_pair(&self, theta: f64) -> Backscatter {
+        let (i, t) = locate(theta, -FRAC_PI_2, FRAC_PI_2, self.res.n_theta);
+        let (a, b) = (self.pair[i], self.pair[i + 1]);
+        let mix = |k: usize| a[k] + t * (b[k] - a[k]);
+        Backscatter {
+            a_b: mix(0),
+            delta_b: mix(1),
+            sigma_b: mix(2),
         }
     }
 
