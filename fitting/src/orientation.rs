@@ -87,18 +87,18 @@ pub fn structure_tensor(photo: &Photo, rect: [usize; 4], sigma: f64) -> Orientat
     let y1 = (rect[1] + rect[3] + m).min(photo.height);
     let (w, h) = (x1 - x0, y1 - y0);
     let mut lum = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
+    lum.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, out) in row.iter_mut().enumerate() {
             let p = photo.rgb[(y0 + y) * photo.width + x0 + x];
             let l = 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
             // Non-finite (clipped float) pixels contribute no edge.
-            lum[y * w + x] = if l.is_finite() {
+            *out = if l.is_finite() {
                 l.max(0.0).sqrt()
             } else {
                 0.0
             };
         }
-    }
+    });
     // Scharr derivative (3x3): a better rotational symmetry than Sobel, so angles between the
     // axes are not biased.
     let at = |x: i64, y: i64| {
@@ -107,22 +107,28 @@ pub fn structure_tensor(photo: &Photo, rect: [usize; 4], sigma: f64) -> Orientat
     let mut jxx = vec![0.0; w * h];
     let mut jxy = vec![0.0; w * h];
     let mut jyy = vec![0.0; w * h];
-    for y in 0..h as i64 {
-        for x in 0..w as i64 {
-            let gx = (3.0 * (at(x + 1, y - 1) - at(x - 1, y - 1))
-                + 10.0 * (at(x + 1, y) - at(x - 1, y))
-                + 3.0 * (at(x + 1, y + 1) - at(x - 1, y + 1)))
-                / 32.0;
-            let gy = (3.0 * (at(x - 1, y + 1) - at(x - 1, y - 1))
-                + 10.0 * (at(x, y + 1) - at(x, y - 1))
-                + 3.0 * (at(x + 1, y + 1) - at(x + 1, y - 1)))
-                / 32.0;
-            let i = y as usize * w + x as usize;
-            jxx[i] = gx * gx;
-            jxy[i] = gx * gy;
-            jyy[i] = gy * gy;
-        }
-    }
+    // Rows are independent: one task per row.
+    jxx.par_chunks_mut(w)
+        .zip(jxy.par_chunks_mut(w))
+        .zip(jyy.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(y, ((rxx, rxy), ryy))| {
+            let y = y as i64;
+            for x in 0..w as i64 {
+                let gx = (3.0 * (at(x + 1, y - 1) - at(x - 1, y - 1))
+                    + 10.0 * (at(x + 1, y) - at(x - 1, y))
+                    + 3.0 * (at(x + 1, y + 1) - at(x - 1, y + 1)))
+                    / 32.0;
+                let gy = (3.0 * (at(x - 1, y + 1) - at(x - 1, y - 1))
+                    + 10.0 * (at(x, y + 1) - at(x, y - 1))
+                    + 3.0 * (at(x + 1, y + 1) - at(x + 1, y - 1)))
+                    / 32.0;
+                let i = x as usize;
+                rxx[i] = gx * gx;
+                rxy[i] = gx * gy;
+                ryy[i] = gy * gy;
+            }
+        });
     let (jxx, jxy, jyy) = (
         blur(&jxx, w, h, &kernel),
         blur(&jxy, w, h, &kernel),
@@ -131,14 +137,18 @@ pub fn structure_tensor(photo: &Photo, rect: [usize; 4], sigma: f64) -> Orientat
     let n = rect[2] * rect[3];
     let mut angle = vec![0f32; n];
     let mut coherence = vec![0f32; n];
-    for yy in 0..rect[3] {
-        for xx in 0..rect[2] {
-            let i = (rect[1] + yy - y0) * w + (rect[0] + xx - x0);
-            let (a, c) = tensor_orientation(jxx[i], jxy[i], jyy[i]);
-            angle[yy * rect[2] + xx] = a as f32;
-            coherence[yy * rect[2] + xx] = c as f32;
-        }
-    }
+    angle
+        .par_chunks_mut(rect[2])
+        .zip(coherence.par_chunks_mut(rect[2]))
+        .enumerate()
+        .for_each(|(yy, (ra, rc))| {
+            for xx in 0..rect[2] {
+                let i = (rect[1] + yy - y0) * w + (rect[0] + xx - x0);
+                let (a, c) = tensor_orientation(jxx[i], jxy[i], jyy[i]);
+                ra[xx] = a as f32;
+                rc[xx] = c as f32;
+            }
+        });
     OrientationField {
         rect,
         angle,
