@@ -10,7 +10,7 @@
 //! * the fit's fibre is Chiang's with Cycles' parameters and form of the tilt.
 //!
 //! Not asserted, because the fit does not meet it: rho_p at the ombre's tip (truth 0.08, fitted
-//! 0.00, within its std; docs/design.md, "Validation against Blender Cycles").
+//! 0.00, within its std; docs/reference.md, "Validation against Blender Cycles").
 //! The table is printed (`--nocapture`).
 #[path = "common/cycles_renders.rs"]
 mod cycles_renders;

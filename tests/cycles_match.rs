@@ -10,7 +10,7 @@
 //!
 //! The scene files take Cycles' fibre with Cycles' form of the cuticle tilt (`"tilt_side":
 //! "light"`, physics::chiang, "Cuticle tilt"): `path` is within 3.2 % per channel and Delta E00
-//! 0.6 on every crop, `dual` within 4.5 % and 0.8 (docs/design.md, "Validation against Blender
+//! 0.6 on every crop, `dual` within 4.5 % and 0.8 (docs/reference.md, "Validation against Blender
 //! Cycles").
 #[path = "cycles_match/color.rs"]
 mod color;

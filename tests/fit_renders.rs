@@ -216,9 +216,9 @@ fn dark_hair_std_is_honest_and_shrinks_as_hair_lightens() {
 /// The three Blender Cycles renders (data/cycles/renders holds them as EXR, PNG and JPEG; another renderer and fibre
 /// model: Chiang 2016 path traced through the swatch), in EXR, PNG and JPEG, fitted as a user
 /// would: the hair rectangle and the root / tip rows of CASE.json, the given sun, the 18% grey
-/// card, the sky's ambient ratio (0.03 / 3 = 0.01), 2 knots. Prints the table of docs/design.md
+/// card, the sky's ambient ratio (0.03 / 3 = 0.01), 2 knots. Prints the table of docs/reference.md
 /// (`--nocapture`). What it asserts is what the fitter owes independently of the forward model's
-/// known bias against Cycles (docs/design.md, "Validation against Blender Cycles"): the card gives
+/// known bias against Cycles (docs/reference.md, "Validation against Blender Cycles"): the card gives
 /// the exposure (truth 3) within 1% in every format, the three formats agree within 0.02 in rho at
 /// every knot (or within the reported std where that is larger), and every value and std is finite.
 /// Skipped (with a note) when MELANIN_CYCLES_DIR names a folder without them.
@@ -359,7 +359,7 @@ fn cycles_renders_fit_in_every_format() {
             ]);
         }
         // Formats agree within 0.02, or within the 1 std the EXR fit reports where the photo leaves
-        // the melanin loose (medium_brown, dark by docs/design.md, "Uncertainty": JPEG's 4:2:0
+        // the melanin loose (medium_brown, dark by docs/reference.md, "Uncertainty": JPEG's 4:2:0
         // chroma moves its fit along the eumelanin / pheomelanin trade-off).
         let [e0, p0, se, sp] = &per_format[0];
         for f in &per_format[1..] {

@@ -18,7 +18,7 @@ z = -5 that hides the sky from behind, and the two grey cards.
 * `--material scene`: Cycles' Principled Hair BSDF in its "Absorption coefficient" mode with
   the scene's `fiber` (a Chiang fibre: IOR, Roughness, Radial Roughness, Offset; Coat 0) and
   the sigma_a of its one region, which must have constant eumelanin and pheomelanin (the
-  absorption formula of docs/design.md).
+  absorption formula of docs/reference.md).
 * `--bounces N`: Cycles' total, glossy and transmission bounce limits (default 256, where
   nothing is truncated). Cycles' N bounces are `melanin render --mode path` with
   `render.max_bounces` N + 1 (that counts path vertices).

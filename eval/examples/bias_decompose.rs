@@ -1,4 +1,4 @@
-//! Where converged `dual` differs from the converged `path` reference (docs/design.md, "Dual
+//! Where converged `dual` differs from the converged `path` reference (docs/reference.md, "Dual
 //! against path"): the bench's brown swatch crop, split by light source, scattering order and image
 //! region, with the path references' own noise measured from two seeds.
 //!

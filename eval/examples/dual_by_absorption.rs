@@ -4,7 +4,7 @@
 //! its centre crop rendered in `path` and in `dual`. Each row prints sigma_a (per unit radius),
 //! the single-scattering radiance, `path`'s multiple scattering (path minus single) and
 //! `dual` over `path` per channel. The light-blonde row is the one `DENSITY_BACK` is
-//! calibrated on (docs/design.md, "Dual against path").
+//! calibrated on (docs/reference.md, "Dual against path").
 //!
 //! ```text
 //! cargo run --release -p melanin-eval --example dual_by_absorption -- [--spp 128]

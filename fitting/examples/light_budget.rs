@@ -9,7 +9,7 @@
 //!
 //! On data/cycles/photo_like/fit_pl_medium_brown_filmic.json with the truth (0.28, 0.12) this
 //! shows what the fitter's light model gives the true hair under the chart's exposure, and so
-//! how far the photo is from it per channel (docs/design.md, "Environment light").
+//! how far the photo is from it per channel (docs/reference.md, "Environment light").
 use melanin_fitting::fit::{open_photo, run_fit};
 use melanin_fitting::physics::RenderPhysics;
 use melanin_fitting::spec::FitSpec;

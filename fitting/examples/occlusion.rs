@@ -112,7 +112,7 @@ fn main() {
         }
     }
     // Directions behind the hair (away from the camera): the fitter's ambient leaves them out
-    // unless `model.ambient_behind` (docs/design.md, "Ambient" of the fitter); how many fibres lie
+    // unless `model.ambient_behind` (docs/reference.md, "Ambient" of the fitter); how many fibres lie
     // between a visible point and the environment behind, and how often none (light through a gap
     // in the swatch).
     println!("behind the hair (polar angle from the view axis > 90 deg)");

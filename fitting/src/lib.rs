@@ -1,6 +1,6 @@
 //! melanin-fitting: eumelanin and pheomelanin of hair from photographs.
 //!
-//! The pipeline (docs/design.md, "The fitter"): [`photo`] ingest -> [`spec`] regions, light,
+//! The pipeline (docs/reference.md, "The fitter"): [`photo`] ingest -> [`spec`] regions, light,
 //! exposure -> [`orientation`] of the strands in the image -> [`surrogate`] tables of the forward
 //! model (Marschner 2003 + Zinke 2008 of melanin-render) per pixel geometry -> [`objective`] over
 //! crop means -> [`solver`] (argmin) -> [`uncertainty`] -> [`result`] (`melanin-fit/1` JSON),

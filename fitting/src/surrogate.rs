@@ -1,4 +1,4 @@
-//! The fast model of a pixel (docs/design.md, "Pixel model": a channel's radiance is a fixed
+//! The fast model of a pixel (docs/reference.md, "Pixel model": a channel's radiance is a fixed
 //! 1-D function of that channel's sigma_a, tabulated once).
 //!
 //! A pixel of the photo sees hair fibres whose geometry is fixed by the image: the camera looks

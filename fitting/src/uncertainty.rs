@@ -9,7 +9,7 @@
 //! then the larger of the one-sided distances sqrt(c +- s_c) - rho, which tends to
 //! s_c / (2 rho) for a well-determined knot and to sqrt(s_c) at rho = 0.
 //!
-//! Dark hair is the honest case (docs/design.md, "Uncertainty"): there the body colour hardly
+//! Dark hair is the honest case (docs/reference.md, "Uncertainty"): there the body colour hardly
 //! changes with rho_e, so the column of J for rho_e is small and its std large; nothing is hidden.
 use crate::objective::Objective;
 use nalgebra::DMatrix;

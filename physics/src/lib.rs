@@ -16,7 +16,7 @@
 //! * [`monotone`]: monotone cubic interpolation (melanin curves, table axes).
 //! * [`sampling`]: the random-number generator and sampling functions shared by every crate.
 //!
-//! Conventions (docs/design.md): sigma_a is per unit fibre RADIUS; angles are radians; theta is
+//! Conventions (docs/reference.md): sigma_a is per unit fibre RADIUS; angles are radians; theta is
 //! the angle of a direction to the fibre's normal plane (sin theta = w . u, with the tangent u
 //! pointing root -> tip); directions point away from the shading point.
 

@@ -533,7 +533,7 @@ it the fitter misses black hair in tests/fit_renders.rs (truth rho_e 0.5, rho_p 
 waits for the fitter. Dual reads 21 % above path in the furnace (5 % below with rays from the
 axis): its ambient visibility is calibrated from the surface points, and its forward-scattering
 transmittance d_f a_f^n grows with the fibre's energy; under a directional light the dual vs
-path tests (docs/design.md, \"Dual against path\") are the measure of its accuracy.
+path tests (docs/reference.md, \"Dual against path\") are the measure of its accuracy.
 ";
 
 /// The furnace integrand assembled by hand above is the model's own S: integrate `eval`
@@ -1099,7 +1099,7 @@ fn absorption_acts_on_tt_and_trt_only() {
             }
         }
     }
-    // f64 keeps black hair's transmission (the f32 trap of docs/design.md, "Known traps"): sigma_a = 80 per radius.
+    // f64 keeps black hair's transmission (the f32 trap of docs/reference.md, "Known traps"): sigma_a = 80 per radius.
     let tt = m.azimuthal(Lobe::TT, 0.0, PI, 80.0);
     assert!(tt > 0.0 && tt < 1e-60, "{tt}");
 }

@@ -5,7 +5,7 @@
 //! the density grid, the planner and image I/O. The fibre physics lives in `melanin-physics`;
 //! its modules are re-exported here under their own names.
 //!
-//! Conventions (docs/design.md): sigma_a is per unit fibre RADIUS; angles are radians; theta is
+//! Conventions (docs/reference.md): sigma_a is per unit fibre RADIUS; angles are radians; theta is
 //! the angle of a direction to the fibre's normal plane (sin theta = w . u, with the tangent u
 //! pointing root -> tip); directions point away from the shading point.
 pub use melanin_physics::{

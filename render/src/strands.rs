@@ -5,7 +5,7 @@
 //! heads are in millimetres by default). Axis convention for everything that needs one
 //! (root UVs, generators): **+y up, +z toward the front of the head (the face, toward a viewer
 //! looking at the face), +x = the viewer's right** (the subject's left), the camera-space
-//! convention of docs/design.md, "Units and conventions".
+//! convention of docs/reference.md, "Units and conventions".
 //!
 //! Root UV convention (shared by [`HairModel::assign_spherical_uv`], the head generator of
 //! `generate.rs` and the scalp textures of `scalp.rs`), for a root direction
@@ -99,7 +99,7 @@ impl Strand {
     }
 
     /// t at every point: arc length from the root / total length, so 0 at the root and exactly 1 at
-    /// the tip (Cycles' "Intercept", docs/design.md, "Units and conventions"). A zero-length strand
+    /// the tip (Cycles' "Intercept", docs/reference.md, "Units and conventions"). A zero-length strand
     /// (which [`HairModel::sanitize`] removes) gets t = 0 everywhere rather than NaN.
     pub fn t_at_points(&self) -> Vec<f64> {
         let cum = self.cumulative_lengths();

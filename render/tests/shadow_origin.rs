@@ -1,6 +1,6 @@
 //! Where light queries start: shadow rays, fibre counts and scattered rays leave from the surface
 //! point the camera ray entered (as Cycles does), not from the fibre axis, which in
-//! interpenetrating hair lies inside another strand (docs/design.md, "Known traps"); and a fibre
+//! interpenetrating hair lies inside another strand (docs/reference.md, "Known traps"); and a fibre
 //! never shadows itself through its own capsules or their joints.
 
 use glam::DVec3;

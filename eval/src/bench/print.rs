@@ -184,7 +184,7 @@ pub fn table(rep: &BenchReport) -> String {
     s
 }
 
-/// The same tables in Markdown (for the README and docs/design.md).
+/// The same tables in Markdown (for the README and docs/reference.md).
 pub fn table_markdown(rep: &BenchReport) -> String {
     let md = |head: &[String], rows: &[Vec<String>]| -> String {
         let mut s = format!(

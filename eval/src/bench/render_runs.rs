@@ -226,7 +226,7 @@ pub(super) fn mean_change(a: &[[f64; 3]], b: &[[f64; 3]], coverage: &[f64]) -> f
 
 /// The planner's cost constant that a measured saving `s` (fraction of the render's wall
 /// time) implies, in words, next to the constant the planner uses (render/src/planner/cost.rs;
-/// docs/design.md, "melanin bench"): one light assumed, ambient directions from the grids.
+/// docs/reference.md, "melanin bench"): one light assumed, ambient directions from the grids.
 pub(super) fn implied_cost(
     t: Term,
     s: f64,

@@ -147,7 +147,7 @@ pub struct Case {
     pub light_auto: bool,
     /// The spec gives the fitter the scene's ambient level (`model.ambient` = W / E, as for a
     /// capture whose fill-to-key ratio was measured). When false the fitter fits it, and the photo
-    /// alone cannot pin it (docs/design.md, "Ambient" of the fitter): every knot of such a case is
+    /// alone cannot pin it (docs/reference.md, "Ambient" of the fitter): every knot of such a case is
     /// then judged by the honesty rule (truth within [`DARK_SIGMAS`] reported std), not by
     /// [`RHO_TOL`].
     pub ambient_known: bool,

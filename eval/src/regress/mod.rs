@@ -28,7 +28,7 @@
 //! t-range; where it does not (dark hair), the truth within [`DARK_SIGMAS`] reported std. A
 //! part of a strand counts as showing body colour when its red-channel sigma_a is at most
 //! that of rho_e = [`DARK_RHO_E`] without pheomelanin (0.86 per radius): beyond it TT, TRT and
-//! multiple scattering are absorbed even in red (docs/design.md, "Uncertainty": dark hair). A
+//! multiple scattering are absorbed even in red (docs/reference.md, "Uncertainty": dark hair). A
 //! failing case is never given a looser tolerance: it fails, and its numbers are in the report.
 //! A case may carry a documented `expected_failure` (a stated, reviewed reason); such a case
 //! still runs and is reported, and does not fail the suite.

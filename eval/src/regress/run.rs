@@ -172,7 +172,7 @@ pub fn prepare_case(case: &Case, dir: &Path, data_dir: &Path) -> Result<CasePhot
         model.insert("ambient".into(), json!(case.ambient));
     }
     // The swatches hang free in a uniform environment, which also lights them through the hair from
-    // behind (docs/design.md, "Ambient" of the fitter): what a user states for such a photo. The
+    // behind (docs/reference.md, "Ambient" of the fitter): what a user states for such a photo. The
     // fitter then uses its calibrated count of fibres behind (spec::BEHIND_FIBRES).
     if matches!(case.hair, Hair::Swatch { .. }) && case.ambient > 0.0 {
         model.insert("ambient_behind".into(), json!(true));

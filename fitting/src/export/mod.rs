@@ -215,7 +215,7 @@ impl ExportFit {
 }
 
 /// Chiang's longitudinal roughness beta_m whose R-lobe standard deviation sqrt(v) equals
-/// 2 beta_R (radians), the width of Marschner's R lobe in theta_i (docs/design.md, "Parameter
+/// 2 beta_R (radians), the width of Marschner's R lobe in theta_i (docs/reference.md, "Parameter
 /// mapping"); clamped to Chiang's range [0.01, 1]. v(beta_m) is increasing, so bisection.
 pub fn beta_m_from_marschner(beta_r: f64) -> f64 {
     let target = 2.0 * beta_r;
@@ -279,7 +279,7 @@ pub fn renderer_fibre(config: Option<&FiberConfig>) -> RendererFibre {
                         m.alpha_r.to_degrees(),
                         m.beta_r.to_degrees()
                     ),
-                    "  take Chiang 2016's, so its parameters are mapped (docs/design.md, \"Parameter mapping\"):".into(),
+                    "  take Chiang 2016's, so its parameters are mapped (docs/reference.md, \"Parameter mapping\"):".into(),
                     "  beta_m from beta_R (d'Eon's sqrt(v) = 2 beta_R), alpha = -alpha_R, beta_n 0.3 (Marschner has".into(),
                     "  no azimuthal roughness); the glint, caustic and eccentricity parameters have no counterpart.".into(),
                     "  The melanin was fitted with another fibre: Marschner's loses energy that Chiang's keeps, so".into(),
@@ -677,7 +677,7 @@ mod tests {
 
     #[test]
     fn marschner_width_maps_to_chiang_roughness() {
-        // docs/design.md: Cycles' Roughness 0.3 is beta_R = 8.333 deg.
+        // docs/reference.md: Cycles' Roughness 0.3 is beta_R = 8.333 deg.
         let b = beta_m_from_marschner(8.333f64.to_radians());
         assert!((b - 0.3).abs() < 1e-3, "{b}");
         assert_eq!(beta_m_from_marschner(0.0), 0.01);

@@ -128,7 +128,7 @@ impl AmbientMarginal {
 /// of linearised at the optimum.
 ///
 /// Why: a swatch under one light shows three colour numbers for rho_e, rho_p, the R scale and the
-/// ambient (docs/design.md, "Ambient" of the fitter), so the ambient is set by its prior (a factor
+/// ambient (docs/reference.md, "Ambient" of the fitter), so the ambient is set by its prior (a factor
 /// 10 at 1 std), and over a factor 10 its effect is far from linear: it adds light in proportion to
 /// W / E, so at a low level d(pixel) / d ln(W / E) is small and the Gauss-Newton covariance
 /// at the optimum sees little of what a level at +1 std would do to the melanin. Worse, the

@@ -7,7 +7,7 @@ use crate::objective::{ExposureModel, Objective, Physical};
 use crate::spec::FitSpec;
 use crate::uncertainty::Uncertainty;
 
-/// rho_e above which hair counts as dark (docs/design.md, "Uncertainty": sigma_a of at least about
+/// rho_e above which hair counts as dark (docs/reference.md, "Uncertainty": sigma_a of at least about
 /// (1, 2, 4) per radius, little body colour left).
 pub const DARK_RHO_E: f64 = 0.25;
 /// Fewer usable pixels than this in a region earns a warning.

@@ -44,7 +44,7 @@
 //!   deg at alpha = 2 deg) and toward grazing views far from 1. In a swatch's long
 //!   multiple-scattering paths the difference adds up: rendered in `path` mode, light blonde
 //!   reads 3-4 % darker with `View` than with `Light`, which is what Cycles renders
-//!   (docs/design.md, "Validation against Blender Cycles").
+//!   (docs/reference.md, "Validation against Blender Cycles").
 //!
 //! A, Phi and the 1/cos(theta_i) use the untilted angles in both. Sign: with the tangent
 //! root -> tip, alpha > 0 puts the R highlight toward the ROOT: M_R peaks at theta_i + theta_r
@@ -99,7 +99,7 @@ use std::f64::consts::{FRAC_PI_2, TAU};
 /// Parameters of Chiang's fibre (radians for the angle).
 ///
 /// The defaults are the Blender Cycles settings the project's Cycles renders were made with
-/// (docs/design.md, "Validation against Blender Cycles"): IOR 1.55, Roughness 0.3, Radial Roughness 0.3, Offset 2 deg.
+/// (docs/reference.md, "Validation against Blender Cycles"): IOR 1.55, Roughness 0.3, Radial Roughness 0.3, Offset 2 deg.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChiangParams {
     /// Relative refractive index of the fibre, in (1, 4].

@@ -11,7 +11,7 @@ pub const DENSITY_FORWARD: f64 = 0.7;
 /// a one-dimensional two-stream reflectance; in a volume of fibres the wide TT and residual
 /// lobes spread the forward light sideways and more of it comes back. With 0.7 dual scattering
 /// renders light blonde 30 % darker than path tracing (and Cycles); 1.5 brings it within a few
-/// per cent, while dark hair, where A_b is negligible, hardly changes (docs/design.md, "Dual
+/// per cent, while dark hair, where A_b is negligible, hardly changes (docs/reference.md, "Dual
 /// against path").
 pub const DENSITY_BACK: f64 = 1.5;
 
@@ -40,5 +40,5 @@ pub const SURFACE_PAIR_SHARE: f64 = 0.8 / DENSITY_BACK;
 /// absorption under a uniform environment renders well above the environment's radiance. With
 /// it (and the renderer's weight for the hair beyond the point) such hair keeps 0.79 of it, and
 /// light blonde under an environment alone is within 3 % of the path tracer in every channel
-/// on a thick swatch (docs/design.md, Renderer, "Ambient").
+/// on a thick swatch (docs/reference.md, Renderer, "Ambient").
 pub const ENVIRONMENT_BACK_SHARE: f64 = 0.6;

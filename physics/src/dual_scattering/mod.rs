@@ -90,7 +90,7 @@
 //!   ones (tested: `scattered_terms_conserve_the_direct_energy`); the constant N^G gives the
 //!   forward energy twice and no backward energy, and the pi multiplies the backscatter by 3.14.
 //!
-//! The density factor d_f = 0.7 is the paper's; d_b = 1.5 is calibrated ([`DENSITY_BACK`]). docs/design.md notes that the paper writes d_f both inside T_f and
+//! The density factor d_f = 0.7 is the paper's; d_b = 1.5 is calibrated ([`DENSITY_BACK`]). docs/reference.md notes that the paper writes d_f both inside T_f and
 //! in front of the scattered terms; it is applied once here (as in the paper's pseudo-code,
 //! where T_f is the bare product of a_f's and d_f multiplies the scattered term).
 //!

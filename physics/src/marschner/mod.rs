@@ -36,7 +36,7 @@
 //! ([`Marschner::longitudinal_unscaled`]; [`Marschner::longitudinal`] is it times
 //! d(theta_i) d(theta_r), next section.)
 //!
-//! # Energy normalisation (a decision; numbers in docs/design.md, "White furnace")
+//! # Energy normalisation (a decision; numbers in docs/reference.md, "White furnace")
 //! The paper's form is not energy conserving: its white furnace (sigma_a = 0) reaches 2.7 at
 //! theta_r = -90 deg (beta_R 0.5 deg; 1.88 for the default fibre at -90 deg, 1.24 at +90 deg)
 //! and 1.05 - 1.14 at theta_r = 45 - 75 deg for narrow lobes, alpha_R = -10 deg or a low eta.
@@ -133,7 +133,7 @@
 //! The paper stops at TRT; a smooth fibre sends the rest of the light, the paths with p >= 3
 //! internal segments (TRRT, TRRRT, ...), out as well: at sigma_a = 0 their h-average is
 //! 1/2 int (1-F) F^2 dh, 0.008 at normal incidence and growing toward grazing theta_d, and in a
-//! thick light swatch every event's loss compounds (docs/design.md, "White furnace": the swatch
+//! thick light swatch every event's loss compounds (docs/reference.md, "White furnace": the swatch
 //! furnace is 0.40 in path mode). With Marschner's own per-root attenuation
 //! A(p, h) = (1-F)^2 F^(p-1) T^p (F_int = F, T the one-crossing transmittance of that root) the
 //! orders p >= 3 sum as a geometric series,

@@ -83,7 +83,7 @@ pub(super) fn residual_sum<const C: usize>(
 }
 
 /// The residual lobe's h-average R(theta_d, sigma_a) = 1/2 int A_res(h) dh tabulated once per model
-/// (docs/design.md, "Dual scattering": a precomputed table where the physics allows; R is smooth in
+/// (docs/reference.md, "Dual scattering": a precomputed table where the physics allows; R is smooth in
 /// both arguments, even in theta_d, and has no roots or caustics), as ln R on nodes uniform in
 /// |theta_d| over [0, TD_MAX] and in v = ln(1 + sigma_a / SIGMA_0) over [0, ln(1 + SIGMA_MAX /
 /// SIGMA_0)], bicubic Catmull-Rom. Why these variables: near grazing gamma F -> 1 and the

@@ -21,7 +21,7 @@ pub struct Hit {
     pub tangent: DVec3,
     /// Entry point on the fibre surface: the origin of shadow rays, fibre counts and scattered
     /// rays (as in Cycles). In interpenetrating hair the axis point often lies inside another
-    /// strand, which would then count as an occluder (docs/design.md, "Known traps").
+    /// strand, which would then count as an occluder (docs/reference.md, "Known traps").
     pub point: DVec3,
     /// The point on the fibre axis closest to the entry point: where the far-field fibre model
     /// takes its frame (tangent) and t.

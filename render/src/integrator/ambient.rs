@@ -258,7 +258,7 @@ pub(super) fn ambient_n<const N: usize>(
         // (exp(-m (1 - a_f)) - exp(-m)) / (1 - exp(-m)), which tends to a_f as m -> 0. The
         // two shares add to 1; weighting the scattered part by the uncalibrated
         // 1 - exp(-m) instead would count 13-41% of the light twice
-        // toward the camera's side where kappa < 1 (docs/design.md "Ambient").
+        // toward the camera's side where kappa < 1 (docs/reference.md "Ambient").
         // With exact counts n = m and the share is a_f^n.
         for (sc, av) in s.iter_mut().zip(&avs) {
             if exact {

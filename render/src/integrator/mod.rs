@@ -28,7 +28,7 @@
 //!   stay exact), the ambient term only ([`Shading::PerFibreAmbient`]), everything
 //!   ([`Shading::PerFibre`]: those shadow edges take the representative's side) or nothing
 //!   ([`Shading::PerSample`]). The AOVs stay per sample;
-//!   `path` always shades per sample. Measurements: docs/design.md "Shading per fibre element".
+//!   `path` always shades per sample. Measurements: docs/reference.md "Shading per fibre element".
 //!
 //! Why exact shadow rays for n (the default): they cost one BVH traversal per light and give
 //! the count the dual-scattering formulas are written for, with no grid resolution to choose

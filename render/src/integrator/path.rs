@@ -147,7 +147,7 @@ mod tests {
     /// light is unoccluded, which is what `single` computes (same camera samples for the same
     /// seed, same shadow-ray origin and self-exclusion, same S). Any difference in how the two
     /// modes treat the light, the hit point or the fibre's own tube shows here, and it would be
-    /// part of every dual-vs-path comparison (docs/design.md, "Dual against path").
+    /// part of every dual-vs-path comparison (docs/reference.md, "Dual against path").
     /// A few layers of wavy, tilted fibres along y under a grazing light from the side, so that
     /// many camera hits are shadowed and tangents vary; no ambient.
     fn side_lit_scene() -> crate::integrator::RenderScene {
@@ -212,7 +212,7 @@ mod tests {
     /// light is unoccluded, which is what `single` computes (same camera samples for the same
     /// seed, same shadow-ray origin and self-exclusion, same S). Any difference in how the two
     /// modes treat the light, the hit point or the fibre's own tube shows here, and it would be
-    /// part of every dual-vs-path comparison (docs/design.md, "Dual against path").
+    /// part of every dual-vs-path comparison (docs/reference.md, "Dual against path").
     #[test]
     fn one_bounce_without_ambient_is_single_mode() {
         use crate::integrator::{render, Mode, RenderSettings};

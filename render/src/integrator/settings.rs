@@ -51,7 +51,7 @@ pub enum Shading {
     /// hits in the group. The far-field fibre model is the same across a fibre's width and the
     /// tangent is the segment's, so within a pixel the hits of one segment differ only in
     /// their light counts (shadow edges), ambient grid lookups and t along the strand: the
-    /// representative's values stand for all of them (docs/design.md "Shading per fibre element" measures the difference: the shadow edges, about 0.5 mean per-pixel
+    /// representative's values stand for all of them (docs/reference.md "Shading per fibre element" measures the difference: the shadow edges, about 0.5 mean per-pixel
     /// Delta E00 on the bench crop).
     PerFibre,
     /// As [`Shading::PerFibre`] for the ambient term only (one lookup per fibre element per
@@ -66,7 +66,7 @@ pub enum Shading {
     /// evaluated once per group and distinct set of counts, at the representative's frame
     /// (tangent, t, wo), and the ambient once per group. What is shared is the far-field
     /// response, which within a pixel's part of one segment varies only with the blended
-    /// tangent and t (docs/design.md "Shading per fibre element" measures it).
+    /// tangent and t (docs/reference.md "Shading per fibre element" measures it).
     PerFibreCounts,
 }
 
@@ -188,7 +188,7 @@ pub struct RenderSettings {
     pub count_bound: f64,
     /// `dual` and `single`: shade every camera hit, or share work once per fibre element per
     /// pixel (everything but each sample's light counts: the default, whose difference from
-    /// per-sample is negligible; the ambient only; or all of it), docs/design.md "    /// shading per fibre per pixel"; see [`Shading`]. Ignored by `path`.
+    /// per-sample is negligible; the ambient only; or all of it), docs/reference.md "    /// shading per fibre per pixel"; see [`Shading`]. Ignored by `path`.
     pub shading: Shading,
 }
 

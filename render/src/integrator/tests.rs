@@ -141,7 +141,7 @@ fn ambient_reference_per_channel(
             // (exp(-m (1 - a_f)) - exp(-m)) / (1 - exp(-m)), which tends to a_f as m -> 0. The
             // two shares add to 1; weighting the scattered part by the uncalibrated
             // 1 - exp(-m) instead would count 13-41% of the light twice
-            // toward the camera's side where kappa < 1 (docs/design.md "Ambient").
+            // toward the camera's side where kappa < 1 (docs/reference.md "Ambient").
             let t = match mode {
                 Mode::Single => d.p0,
                 _ if exact => d.p0 + (1.0 - d.p0) * ds.d_f * exp_neg(d.m * ln_af),
@@ -318,7 +318,7 @@ fn ambient_reference_scalar<const N: usize>(
             // (exp(-m (1 - a_f)) - exp(-m)) / (1 - exp(-m)), which tends to a_f as m -> 0. The
             // two shares add to 1; weighting the scattered part by the uncalibrated
             // 1 - exp(-m) instead would count 13-41% of the light twice
-            // toward the camera's side where kappa < 1 (docs/design.md "Ambient").
+            // toward the camera's side where kappa < 1 (docs/reference.md "Ambient").
             // With exact counts n = m and the share is a_f^n.
             if exact {
                 let ln_af = av.a_f.max(1e-300).ln();

@@ -13,7 +13,7 @@ pub const CULL_COST_SHARE: f64 = 0.21;
 /// Cost model of the planner's estimated savings: the work per camera hit on the hair, in units
 /// of one light's (the camera ray, an exact shadow ray through the BVH and the dual-scattering
 /// shading). Fitted (with the TRRT+ residual lobe) from `melanin bench --quick
-/// --repeats 5` on process CPU time (docs/design.md, "melanin bench"; the bench prints the
+/// --repeats 5` on process CPU time (docs/reference.md, "melanin bench"; the bench prints the
 /// constant each skip row implies in its note) and, for the lobes, from a one-thread
 /// measurement (`cargo test --release -p melanin-render --test lobe_mask -- --ignored
 /// --nocapture`, `lobe_costs_for_the_planner`):
