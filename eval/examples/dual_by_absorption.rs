@@ -9,7 +9,7 @@
 //! ```text
 //! cargo run --release -p melanin-eval --example dual_by_absorption -- [--spp 128]
 //! ```
-use melanin_eval::cycles::{case_scene, render_crop};
+use melanin_eval::cycles::render_crop;
 use melanin_physics::absorption::sigma_a_rho;
 use melanin_render::integrator::Mode;
 use melanin_render::scene::{Overrides, SceneFile};
@@ -27,23 +27,19 @@ const PAIRS: [(f64, f64); 5] = [
 ];
 
 fn crop(mode: Mode, spp: u32, rho: (f64, f64), root: &Path) -> Result<[f64; 3], String> {
-    let (mut scene, settings) =
-        case_scene(root, "light_blonde", mode, spp, None).map_err(|e| e.to_string())?;
-    // The same scene file with the region's melanin replaced.
-    let path = root.join("data/cycles/scenes/light_blonde.json");
-    let sf = SceneFile::load(&path).map_err(|e| e.to_string())?;
+    // The light-blonde scene file with the region's melanin replaced.
+    let mut sf = SceneFile::load(&root.join("data/cycles/scenes/light_blonde.json"))
+        .map_err(|e| e.to_string())?;
     let mut v = serde_json::to_value(&sf.spec).map_err(|e| e.to_string())?;
     v["regions"][0]["eumelanin"] = rho.0.into();
     v["regions"][0]["pheomelanin"] = rho.1.into();
-    let mut sf2 = sf;
-    sf2.spec = serde_json::from_value(v).map_err(|e| e.to_string())?;
+    sf.spec = serde_json::from_value(v).map_err(|e| e.to_string())?;
     let o = Overrides {
         mode: Some(mode),
         spp: Some(spp),
         ..Overrides::default()
     };
-    let (s2, _, _) = sf2.build(&o).map_err(|e| e.to_string())?;
-    scene.absorption = s2.absorption;
+    let (mut scene, settings, _) = sf.build(&o).map_err(|e| e.to_string())?;
     scene.ambient = [0.0; 3];
     render_crop(&mut scene, &settings, CROP).map_err(|e| e.to_string())
 }

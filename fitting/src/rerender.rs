@@ -21,8 +21,9 @@
 //!   the fitter's convention, so the re-render is in the photo's linear units (white = 1).
 //! * **R lobe.** The fitted scale of the R lobe (`specular`) scales the direct single
 //!   scattering's R lobe, as in the pixel model ([`DualScattering::direct_r_scale`]).
-//! * **What the pixel model has and the render does not.** The renderer's environment reaches the swatch from behind too (through its layers), where the
-//!   pixel model's default assumes a head behind the hair. Strands carry the fitted mean curves
+//! * **What the pixel model has and the render does not.** The renderer's environment reaches
+//!   the swatch from behind too (through its layers), where the pixel model's default assumes
+//!   a head behind the hair. Strands carry the fitted mean curves
 //!   without per-strand jitter.
 //! * **Cost.** [`SPP`] samples per pixel, at most [`MAX_RENDER_PIXELS`] pixels (larger regions
 //!   are rendered at a lower resolution, their fibres [`FIBRE_PX`] wide in those pixels). Fixed

@@ -346,11 +346,10 @@ impl DualScattering {
 }
 
 impl DualScattering {
-    /// [`DualScattering::surface_pair_lobe`] at the clamped inclinations of `a`; None where
-    /// the pair has no weight (d_b = 0), so that it is not evaluated.
+    /// [`DualScattering::surface_pair_lobe`] at the inclinations of `a`; None where the pair
+    /// has no weight (d_b = 0), so that it is not evaluated.
     fn pair_lobe_at(&self, a: &FiberAngles) -> Option<f64> {
-        (self.d_b > 0.0)
-            .then(|| self.surface_pair_lobe(clamp_theta(a.theta_i), clamp_theta(a.theta_r)))
+        (self.d_b > 0.0).then(|| self.surface_pair_lobe(a.theta_i, a.theta_r))
     }
 
     /// f_pair (1/sr): [`f_back`] of the sigma_a -> infinity limit, where only the surface
