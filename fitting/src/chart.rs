@@ -50,8 +50,10 @@ pub const CODE_CLIP: f64 = 0.98;
 /// A patch code below this is left out: 2.5 codes of 255, where quantisation and sensor noise
 /// are tens of percent of the value.
 pub const CODE_NOISE_FLOOR: f64 = 0.01;
-/// A patch with more than this share of its pixels clipped is left out in every channel.
-pub const CLIPPED_SHARE: f64 = 0.5;
+/// A patch channel with more than this share of its pixels clipped is left out: a flat patch
+/// whose noise reaches the top of the range lies at the clip itself, and the mean of its
+/// unclipped pixels reads low (one pixel in a hundred allows for ringing at a rect's edge).
+pub const CLIPPED_SHARE: f64 = 0.01;
 /// Warning thresholds of the chart residual: mean and single-patch Delta E00.
 pub const WARN_MEAN_DE: f64 = 3.0;
 pub const WARN_PATCH_DE: f64 = 6.0;
@@ -210,35 +212,33 @@ impl Chart {
     }
 }
 
-/// One patch as measured: the mean of its unclipped pixels and how many were clipped.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PatchMeasure {
-    pub mean: [f64; 3],
-    pub pixels: usize,
-    pub clipped: usize,
-}
+/// One patch as measured, per channel: the mean of the pixels unclipped in that channel, how
+/// many those are and how many are clipped in it.
+pub type PatchMeasure = crate::photo::ChannelMeans;
 
 /// Measures every patch of the chart in the photo as decoded (codes or linear values).
 pub fn measure(photo: &Photo, chart: &Chart) -> Vec<PatchMeasure> {
     chart
         .patches
         .iter()
-        .map(|p| {
-            let (mean, pixels, clipped) = photo.rect_mean(p.rect);
-            PatchMeasure {
-                mean,
-                pixels,
-                clipped,
-            }
-        })
+        .map(|p| photo.rect_channel_means(inset(p.rect)))
         .collect()
 }
 
-/// Whether channel c of a measured patch is usable: not mostly clipped, and (where the photo
-/// has codes) its code inside [[`CODE_NOISE_FLOOR`], [`CODE_CLIP`]).
-fn usable(m: &PatchMeasure, code: Option<f64>) -> bool {
-    let total = m.pixels + m.clipped;
-    if m.pixels == 0 || (m.clipped as f64) > CLIPPED_SHARE * total as f64 {
+/// The central part of a patch's rect that is measured: a sixth of its size off each side
+/// (none below 3 px). A patch's edge mixes with its neighbour and the chart's frame, through
+/// the lens's blur, a hand-drawn rect and JPEG's 8 x 8 blocks and halved chroma.
+pub fn inset(r: [usize; 4]) -> [usize; 4] {
+    let (dx, dy) = (r[2] / 6, r[3] / 6);
+    [r[0] + dx, r[1] + dy, r[2] - 2 * dx, r[3] - 2 * dy]
+}
+
+/// Whether channel c of a measured patch is usable: at most [`CLIPPED_SHARE`] of its pixels
+/// clipped in that channel, and (where the photo has codes) its code inside
+/// [[`CODE_NOISE_FLOOR`], [`CODE_CLIP`]).
+fn usable(m: &PatchMeasure, c: usize, code: Option<f64>) -> bool {
+    let total = m.pixels[c] + m.clipped[c];
+    if m.pixels[c] == 0 || (m.clipped[c] as f64) > CLIPPED_SHARE * total as f64 {
         return false;
     }
     match code {
@@ -257,7 +257,7 @@ pub fn fit_chart_response(codes: &Photo, chart: &Chart) -> Result<ResponseFit, S
     for (i, (p, m)) in chart.patches.iter().zip(&meas).enumerate() {
         let a = p.albedo();
         for c in 0..3 {
-            if usable(m, Some(m.mean[c])) {
+            if usable(m, c, Some(m.mean[c])) {
                 samples.push(Sample {
                     code: m.mean[c],
                     albedo: a[c],
@@ -339,7 +339,7 @@ pub fn calibrate(
             let y = m.mean[c];
             // A reference of albedo 0 in a channel (a custom chart's pure colour) says
             // nothing about that channel's gain.
-            if y > 0.0 && refs[i][c] > 1e-4 && usable(m, code_of(y)) {
+            if y > 0.0 && refs[i][c] > 1e-4 && usable(m, c, code_of(y)) {
                 ok[i][c] = true;
                 sum[c] += (y / refs[i][c]).ln();
                 n[c] += 1;
@@ -544,5 +544,59 @@ mod tests {
         let cal = calibrate(&photo, &chart, |y| Some(4.0 * y)).unwrap();
         let w = cal.warnings.join(" ");
         assert!(!cal.patches[18].used && w.contains("white 9.5"), "{w}");
+    }
+
+    #[test]
+    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
+    fn patch_edges_and_channels_clipped_in_part_are_left_out() {
+        // 24 patches of 12 x 12 px in a row; each patch's outer 2 px ring holds its left
+        // neighbour's colour (the bleed of a soft lens or JPEG's halved chroma).
+        let gains = [0.8, 0.7, 0.6];
+        let rects: Vec<Value> = (0..24).map(|i| json!([i * 12, 0, 12, 12])).collect();
+        let chart = parse_chart(&json!({"kind": "colorchecker24", "patches": rects})).unwrap();
+        let (w, h) = (288, 12);
+        let lin = |i: usize| {
+            let a = chart.patches[i].albedo();
+            [0, 1, 2].map(|k| (a[k] * gains[k]) as f32)
+        };
+        let mut rgb = vec![[0.0f32; 3]; w * h];
+        for i in 0..24 {
+            for y in 0..12 {
+                for x in 0..12 {
+                    let edge = !(2..10).contains(&x) || !(2..10).contains(&y);
+                    rgb[y * w + i * 12 + x] = lin(if edge && i > 0 { i - 1 } else { i });
+                }
+            }
+        }
+        let mut photo = Photo::from_linear(w, h, rgb);
+        let cal = calibrate(&photo, &chart, |_| None).unwrap();
+        for c in 0..3 {
+            assert!(
+                (cal.gains[c] / gains[c] - 1.0).abs() < 1e-5,
+                "{:?}",
+                cal.gains
+            );
+        }
+        assert!(cal.max_delta_e00 < 0.01, "{}", cal.max_delta_e00);
+        // "orange" (patch 6) with a fifth of its centre clipped in red: its red is out (the
+        // rest reads low), its green and blue still count.
+        for y in 2..4 {
+            for x in 2..10 {
+                photo.clipped[y * w + 6 * 12 + x] = 0b001;
+            }
+        }
+        let cal = calibrate(&photo, &chart, |_| None).unwrap();
+        assert!(!cal.patches[6].used);
+        let w = cal.warnings.join(" ");
+        assert!(w.contains("\"orange\" (R)"), "{w}");
+        for c in 0..3 {
+            assert!(
+                (cal.gains[c] / gains[c] - 1.0).abs() < 1e-5,
+                "{:?}",
+                cal.gains
+            );
+        }
+        assert_eq!(inset([10, 20, 12, 6]), [12, 21, 8, 4]);
+        assert_eq!(inset([0, 0, 5, 5]), [0, 0, 5, 5]);
     }
 }

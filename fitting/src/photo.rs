@@ -21,9 +21,10 @@ pub struct Photo {
     /// Linear RGB per pixel (by default: for a float file the values as stored, for an integer
     /// file the sRGB-decoded value in [0, 1]; see [`Transfer`]).
     pub rgb: Vec<[f32; 3]>,
-    /// True where the pixel is clipped (integer: a channel within [`CLIP_MARGIN_CODES`] codes
-    /// of the maximum; float: a NaN or infinite channel). Clipped pixels are left out of fits.
-    pub clipped: Vec<bool>,
+    /// Per pixel, the channels that are clipped, bit c for channel c (integer: a code within
+    /// [`CLIP_MARGIN_CODES`] of the maximum; float: NaN or infinite). A pixel with any channel
+    /// clipped is left out of fits ([`Photo::is_clipped`]); a chart patch is judged per channel.
+    pub clipped: Vec<u8>,
     /// How the file stored its values, for the report.
     pub encoding: Encoding,
     /// How the stored values became `rgb`.
@@ -116,7 +117,7 @@ impl Photo {
         );
         let clipped = rgb
             .iter()
-            .map(|p| p.iter().any(|v| !v.is_finite()))
+            .map(|p| channel_mask(p.map(|v| !v.is_finite())))
             .collect();
         Photo {
             width,
@@ -191,7 +192,7 @@ impl Photo {
                         lut[px[1] as usize],
                         lut[px[2] as usize],
                     ]);
-                    clipped.push(px.0.iter().any(|&c| c as f64 >= limit));
+                    clipped.push(channel_mask(px.0.map(|c| c as f64 >= limit)));
                 }
                 Ok(Photo {
                     width: w,
@@ -220,7 +221,7 @@ impl Photo {
                         lut[px[1] as usize],
                         lut[px[2] as usize],
                     ]);
-                    clipped.push(px.0.iter().any(|&c| c as f64 >= limit));
+                    clipped.push(channel_mask(px.0.map(|c| c as f64 >= limit)));
                 }
                 Ok(Photo {
                     width: w,
@@ -284,9 +285,15 @@ impl Photo {
         [p[0] as f64, p[1] as f64, p[2] as f64]
     }
 
+    /// Whether pixel k (row-major index) has any channel clipped.
+    #[inline]
+    pub fn is_clipped(&self, k: usize) -> bool {
+        self.clipped[k] != 0
+    }
+
     /// Number of clipped pixels in the whole photo.
     pub fn clipped_count(&self) -> usize {
-        self.clipped.iter().filter(|&&c| c).count()
+        self.clipped.iter().filter(|&&c| c != 0).count()
     }
 
     /// Mean linear RGB over a rectangle [x, y, w, h] (integer pixel bounds), skipping clipped
@@ -296,7 +303,7 @@ impl Photo {
         let (mut n, mut nc) = (0usize, 0usize);
         for y in r[1]..(r[1] + r[3]).min(self.height) {
             for x in r[0]..(r[0] + r[2]).min(self.width) {
-                if self.clipped[y * self.width + x] {
+                if self.is_clipped(y * self.width + x) {
                     nc += 1;
                     continue;
                 }
@@ -314,6 +321,48 @@ impl Photo {
         }
         (s, n, nc)
     }
+
+    /// Per channel over a rectangle [x, y, w, h]: the mean of the pixels whose value in that
+    /// channel is not clipped, how many those are, and how many are clipped in it (a pixel
+    /// clipped in red still tells its green).
+    pub fn rect_channel_means(&self, r: [usize; 4]) -> ChannelMeans {
+        let mut m = ChannelMeans::default();
+        for y in r[1]..(r[1] + r[3]).min(self.height) {
+            for x in r[0]..(r[0] + r[2]).min(self.width) {
+                let k = y * self.width + x;
+                for (c, v) in self.at(x, y).into_iter().enumerate() {
+                    if self.clipped[k] & (1 << c) != 0 {
+                        m.clipped[c] += 1;
+                    } else {
+                        m.mean[c] += v;
+                        m.pixels[c] += 1;
+                    }
+                }
+            }
+        }
+        for c in 0..3 {
+            if m.pixels[c] > 0 {
+                m.mean[c] /= m.pixels[c] as f64;
+            }
+        }
+        m
+    }
+}
+
+/// Per-channel means of a rectangle ([`Photo::rect_channel_means`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ChannelMeans {
+    pub mean: [f64; 3],
+    pub pixels: [usize; 3],
+    pub clipped: [usize; 3],
+}
+
+/// The clip bitmask of a pixel's three channel flags (bit c for channel c).
+fn channel_mask(flags: [bool; 3]) -> u8 {
+    flags
+        .iter()
+        .enumerate()
+        .fold(0, |m, (c, &f)| m | ((f as u8) << c))
 }
 
 /// An integer code's value (code over the maximum, in [0, 1]) under a decoding.
@@ -395,7 +444,7 @@ mod tests {
         let ph = Photo::open(&p).unwrap();
         assert_eq!(ph.encoding, Encoding::Int8);
         assert!((ph.at(0, 0)[0] - srgb_to_linear(128.0 / 255.0)).abs() < 1e-6);
-        assert_eq!(ph.clipped, vec![false, true, true]);
+        assert_eq!(ph.clipped, vec![0, 0b001, 0b010]);
         assert_eq!(ph.clipped_count(), 2);
         let (m, n, nc) = ph.rect_mean([0, 0, 3, 1]);
         assert_eq!((n, nc), (1, 2));
@@ -413,7 +462,7 @@ mod tests {
         let ph = Photo::open(&p).unwrap();
         assert_eq!(ph.encoding, Encoding::Int16);
         assert!((ph.at(0, 0)[0] - srgb_to_linear(32768.0 / 65535.0)).abs() < 1e-6);
-        assert_eq!(ph.clipped, vec![true, false]);
+        assert_eq!(ph.clipped, vec![0b100, 0]);
         let t = d.join("b.tiff");
         DynamicImage::ImageRgb16(img16).save(&t).unwrap();
         let pt = Photo::open(&t).unwrap();
@@ -428,7 +477,7 @@ mod tests {
         assert_eq!(pe.encoding, Encoding::Float);
         // Float values are linear as stored, above 1 included.
         assert_eq!(pe.at(0, 0), [0.25, 3.5, 0.01f32 as f64]);
-        assert_eq!(pe.clipped, vec![false, true]);
+        assert_eq!(pe.clipped, vec![0, 0b001]);
     }
 
     #[test]
@@ -443,7 +492,7 @@ mod tests {
         assert_eq!(lin.transfer, Transfer::Linear);
         assert!((lin.at(0, 0)[0] - 128.0 / 255.0).abs() < 1e-6);
         assert_eq!(lin.code_of(0.25), Some(0.25));
-        assert_eq!(lin.clipped, vec![true, false]);
+        assert_eq!(lin.clipped, vec![0b100, 0]);
         let mut codes = Photo::open_as(&p, Some(Decode::Code)).unwrap();
         assert_eq!(codes.transfer, Transfer::Code);
         assert!((codes.at(1, 0)[2] - 200.0 / 255.0).abs() < 1e-6);
@@ -455,7 +504,7 @@ mod tests {
         codes.apply_response(r);
         assert!((codes.at(1, 0)[2] - (200.0f64 / 255.0).powi(2)).abs() < 1e-5);
         assert!((codes.code_of(0.25).unwrap() - 0.5).abs() < 1e-9);
-        assert_eq!(codes.clipped, vec![true, false]);
+        assert_eq!(codes.clipped, vec![0b100, 0]);
 
         let mut f = image::Rgb32FImage::new(1, 1);
         f.put_pixel(0, 0, image::Rgb([0.5, 2.0, -0.1]));

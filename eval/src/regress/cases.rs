@@ -499,9 +499,11 @@ pub fn cases(suite: Suite) -> Vec<Case> {
         ),
         Case {
             expected_failure: Some(
-                "the environment is not in the fitter's light model (one key light and a uniform \
-                 ambient): on light hair its extra light reads as less melanin, with a std that \
-                 does not cover it (rho_e 0.00 +- 0.035, rho_p 0.13 +- 0.012 for 0.08, 0.05)",
+                "light hair reads lighter and redder than it is (rho_e 0.056 +- 0.010, rho_p \
+                 0.091 +- 0.018 for 0.08, 0.05) with a std that does not cover it: the ambient \
+                 is fitted near its prior (0.01) below the scene's (0.05 plus the sky), and the \
+                 chart's response, ten knots in log-log, flattens the S-curve's bend by a few \
+                 percent; the same photo without the sky reads the same",
             ),
             ..photo_case(
                 "photo_chart_warm",

@@ -5,6 +5,9 @@ use super::*;
 /// Albedo of the painted grey card.
 pub const CARD_ALBEDO: f64 = 0.18;
 
+/// The linear value a metered exposure gives a mid-grey (albedo [`CARD_ALBEDO`]) card.
+pub const METERED_GREY: f64 = 0.18;
+
 /// Sensor model: photo-electrons at a pixel value of 1 (shot noise) and the read noise in
 /// pixel units (linear).
 pub const FULL_WELL: f64 = 2000.0;
@@ -65,8 +68,14 @@ pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, E
     let p99 = hair[(hair.len() as f64 * 0.99) as usize];
     // A Lambertian card facing the camera: L = albedo (E cos / pi + W) (the fitter's model).
     let card_l = lambert_radiance(case, CARD_ALBEDO);
-    // Expose so that neither the hair's 99th percentile nor the card is near clipping.
-    let raw = (0.8 / p99).min(0.5 / card_l);
+    // Expose so that neither the hair's 99th percentile nor the card is near clipping; a
+    // photo-like case as a camera's meter does instead (a mid-grey card reads linear 0.18, the
+    // tone curve's mid grey), so its EV offset is relative to a metered exposure.
+    let raw = if case.photo_like.is_some() {
+        METERED_GREY / card_l
+    } else {
+        (0.8 / p99).min(0.5 / card_l)
+    };
     let gain = snap2(raw);
     let card = if case.exposure == ExposureKind::Card {
         let s = (w.min(h) / 10).max(6);
@@ -92,7 +101,7 @@ pub(super) fn plan_photo(case: &Case, out: &RenderOutput) -> Result<PhotoPlan, E
     // hair-free square beside the card.
     let mut chart = Vec::new();
     if case.photo_like.is_some_and(|pl| pl.chart) {
-        let p = (w.min(h) / 40).max(4);
+        let p = (w.min(h) / 24).max(4);
         let side = 6 * (p + 1) + 1;
         let [x0, y0, _, _] = free_square(out, side, card)
             .ok_or_else(|| EvalError::Render("no hair-free square for the colour chart".into()))?;

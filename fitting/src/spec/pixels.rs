@@ -63,7 +63,7 @@ pub fn region_pixels(spec: &FitSpec, photo: &Photo) -> Result<Vec<RegionPixels>,
         let mut clipped = 0;
         for (k, &s) in sel.iter().enumerate() {
             if s {
-                if photo.clipped[k] {
+                if photo.is_clipped(k) {
                     clipped += 1;
                 } else {
                     pixels.push(k as u32);
