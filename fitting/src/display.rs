@@ -62,18 +62,16 @@ mod tests {
 
     #[test]
     fn camera_response_shows_a_linear_value_at_its_code() {
-        // ln linear = 2.2 ln code: a gamma-2.2 camera.
-        let r = Response {
-            ln_code: vec![0.01f64.ln(), 1.0f64.ln()],
-            ln_linear: vec![2.2 * 0.01f64.ln(), 0.0],
-        };
+        // Close to a gamma-2.2 camera.
+        let r = Response::through(&[0.01, 0.99], &[0.01f64.powf(2.2), 0.99f64.powf(2.2)]);
         let d = DisplayResponse::Camera(r.clone());
         for code in [0.05, 0.2, 0.5, 0.9] {
             let lin = r.linear(code);
             assert!((d.encode(lin) - code).abs() < 1e-6, "{code}");
         }
         assert_eq!(d.encode(f64::NAN), 0.0);
-        assert_eq!(d.encode(5.0), 1.0);
+        // Above what the top code stands for: the top.
+        assert_eq!(d.encode(2.0 * r.linear(1.0)), 1.0);
         // Monotone.
         let mut last = -1.0;
         for i in 0..=100 {

@@ -496,14 +496,12 @@ mod tests {
         let mut codes = Photo::open_as(&p, Some(Decode::Code)).unwrap();
         assert_eq!(codes.transfer, Transfer::Code);
         assert!((codes.at(1, 0)[2] - 200.0 / 255.0).abs() < 1e-6);
-        // Through a response (here the square of the code): values and code_of invert.
-        let r = Response {
-            ln_code: vec![(0.1f64).ln(), 0.0],
-            ln_linear: vec![2.0 * (0.1f64).ln(), 0.0],
-        };
-        codes.apply_response(r);
-        assert!((codes.at(1, 0)[2] - (200.0f64 / 255.0).powi(2)).abs() < 1e-5);
-        assert!((codes.code_of(0.25).unwrap() - 0.5).abs() < 1e-9);
+        // Through a response (here close to the square of the code): values and code_of
+        // invert.
+        let r = Response::through(&[0.1, 0.9], &[0.01, 0.81]);
+        codes.apply_response(r.clone());
+        assert!((codes.at(1, 0)[2] - r.linear(200.0 / 255.0)).abs() < 1e-6);
+        assert!((codes.code_of(r.linear(0.5)).unwrap() - 0.5).abs() < 1e-9);
         assert_eq!(codes.clipped, vec![0b100, 0]);
 
         let mut f = image::Rgb32FImage::new(1, 1);

@@ -7,18 +7,26 @@
 //! value an albedo of 1 reads in channel c (exposure times white balance). `h` and `G` share
 //! one scale; it is fixed by `G_green = 1`, so `h` is in units where green albedo 1 reads 1.
 //!
-//! `ln h` is piecewise linear in `ln p` over [`KNOTS`] knots spanning the codes of the usable
-//! samples (evenly spaced in the square root of the code), with non-decreasing knot values (monotone), fitted by least squares in
+//! `ln h` is piecewise linear in the logit of the code, `u = ln(p / (1 - p))` ([`abscissa`]),
+//! over [`KNOTS`] knots spanning the codes of the usable samples (evenly spaced in the square
+//! root of the code), with non-decreasing knot values (monotone), fitted by least squares in
 //! `ln` (the residual is a relative error of the linear value, the same for dark and bright
 //! patches) with a small penalty on the second differences of the knot values (it bends the
 //! curve only where the samples ask for it, and fixes knots no sample reaches). The problem is
 //! a quadratic in the knot values and the log gains with bounds on the increments, solved
 //! exactly by projected coordinate descent.
 //!
-//! Outside the knots the curve continues as a straight line in log-log with the slope of its
-//! end segment (a power law, `h(p) ~ p^s`): display curves are close to a power law away from
-//! their toe and shoulder, and a straight line cannot fold back. Hair is often darker than the
-//! darkest patch of a chart, so the dark end is used.
+//! The logit is ln p for dark codes, so a power law (sRGB away from its toe, a gamma) is
+//! straight there as in log-log; towards the top it stretches the last codes, where an S-shaped
+//! curve's shoulder (Filmic, a camera's highlight roll-off) spreads a wide range of light over a
+//! few codes: in log-log its slope d ln h / d ln p runs from about 1 to above 10 over a chart's
+//! codes, which ten straight pieces follow only to a few percent, in the logit far less steeply.
+//!
+//! Outside the knots the curve continues straight in (u, ln h) with the slope of its end
+//! segment: below, a power law `h ~ p^s` (display curves are close to one away from their toe
+//! and shoulder; hair is often darker than a chart's black, so this end is used); above, a
+//! curve that rises without bound as the code nears 1, as a shoulder does. A straight line
+//! cannot fold back.
 
 /// Knots of the curve over the codes of the usable samples.
 pub const KNOTS: usize = 10;
@@ -46,12 +54,12 @@ pub struct Sample {
     pub patch: usize,
 }
 
-/// A monotone camera response: `ln h` piecewise linear in `ln code`, straight in log-log
-/// beyond the end knots.
+/// A monotone camera response: `ln h` piecewise linear in the code's logit ([`abscissa`]),
+/// straight beyond the end knots.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Response {
-    /// ln of the code at each knot, evenly spaced, increasing.
-    pub ln_code: Vec<f64>,
+    /// The abscissa (logit of the code) at each knot, increasing.
+    pub knot_u: Vec<f64>,
     /// ln of the linear value at each knot, non-decreasing.
     pub ln_linear: Vec<f64>,
 }
@@ -93,7 +101,7 @@ impl Response {
         if !code.is_finite() {
             return 0.0;
         }
-        self.ln_linear_at(code.max(CODE_FLOOR).ln()).exp()
+        self.ln_linear_at(abscissa(code)).exp()
     }
 
     /// The inverse: the smallest code in [[`CODE_FLOOR`], 1] whose linear value reaches
@@ -119,9 +127,18 @@ impl Response {
         hi
     }
 
-    /// ln h at ln code `u` (piecewise linear, straight beyond the ends).
+    /// A response through given knots: their codes (increasing, in (0, 1)) and linear values
+    /// (positive, non-decreasing).
+    pub fn through(codes: &[f64], linear: &[f64]) -> Response {
+        Response {
+            knot_u: codes.iter().map(|&p| abscissa(p)).collect(),
+            ln_linear: linear.iter().map(|v| v.ln()).collect(),
+        }
+    }
+
+    /// ln h at abscissa `u` (piecewise linear, straight beyond the ends).
     fn ln_linear_at(&self, u: f64) -> f64 {
-        let (x, y) = (&self.ln_code, &self.ln_linear);
+        let (x, y) = (&self.knot_u, &self.ln_linear);
         let n = x.len();
         let j = interval(x, u);
         let s = (y[j + 1] - y[j]) / (x[j + 1] - x[j]);
@@ -139,15 +156,15 @@ impl Response {
     /// The codes the knots span (the range the chart covered).
     pub fn code_range(&self) -> [f64; 2] {
         [
-            self.ln_code[0].exp(),
-            self.ln_code[self.ln_code.len() - 1].exp(),
+            abscissa_inverse(self.knot_u[0]),
+            abscissa_inverse(self.knot_u[self.knot_u.len() - 1]),
         ]
     }
 
-    /// Slope d ln h / d ln code of the end segments (dark, bright): the power laws of the
-    /// extrapolation.
+    /// Slope d ln h / d u (u the logit of the code) of the end segments (dark, bright): the
+    /// extrapolation's; at the dark end it is the exponent of the power law `h ~ code^s`.
     pub fn end_slopes(&self) -> [f64; 2] {
-        let (x, y) = (&self.ln_code, &self.ln_linear);
+        let (x, y) = (&self.knot_u, &self.ln_linear);
         let n = x.len();
         [
             (y[1] - y[0]) / (x[1] - x[0]),
@@ -156,7 +173,7 @@ impl Response {
     }
 }
 
-/// Knot positions (ln code) from the darkest to the brightest usable code, evenly spaced in
+/// Knot positions (abscissa) from the darkest to the brightest usable code, evenly spaced in
 /// the square root of the code: between log spacing (dense in the dark, where sRGB-like curves
 /// bend at their linear toe) and even codes (a shoulder near the top of the range is as sharp
 /// in codes as a toe), and close to how a chart's codes spread.
@@ -165,9 +182,26 @@ fn knot_positions(lo: f64, hi: f64) -> Vec<f64> {
     (0..KNOTS)
         .map(|k| {
             let r = a + (b - a) * k as f64 / (KNOTS - 1) as f64;
-            (r * r).ln()
+            abscissa(r * r)
         })
         .collect()
+}
+
+/// The highest code the curve is evaluated at: a code of 1 means "at or above the top", and
+/// its logit is infinite.
+pub const CODE_CEIL: f64 = 1.0 - 0.5 / 255.0;
+
+/// The curve's abscissa: the logit of the code, ln(p / (1 - p)), with p in
+/// [[`CODE_FLOOR`], [`CODE_CEIL`]]. Dark codes it spreads like ln p (a power law is straight),
+/// and the last codes below the top as far as a tone curve's shoulder spreads light over them.
+pub fn abscissa(code: f64) -> f64 {
+    let p = code.clamp(CODE_FLOOR, CODE_CEIL);
+    (p / (1.0 - p)).ln()
+}
+
+/// The code of an abscissa value (the logistic function).
+pub fn abscissa_inverse(u: f64) -> f64 {
+    1.0 / (1.0 + (-u).exp())
 }
 
 /// The interval j (knots j, j + 1) that holds u, clamped to the end intervals.
@@ -208,7 +242,7 @@ pub fn fit_response(samples: &[Sample]) -> Result<ResponseFit, ResponseError> {
     if hi < MIN_CODE_SPAN * lo {
         return Err(ResponseError::TooNarrow { lo, hi });
     }
-    let ln_code = knot_positions(lo, hi);
+    let knot_u = knot_positions(lo, hi);
     // Unknowns: x[0] = v_0 (ln h at the first knot), x[1..KNOTS] = increments d_j = v_j+1 - v_j
     // (>= 0: monotone), x[KNOTS] = ln G_red, x[KNOTS + 1] = ln G_blue (ln G_green = 0).
     let n = KNOTS + 2;
@@ -223,9 +257,9 @@ pub fn fit_response(samples: &[Sample]) -> Result<ResponseFit, ResponseError> {
         }
     };
     for s in &usable {
-        let u = s.code.ln();
-        let j = interval(&ln_code, u);
-        let t = ((u - ln_code[j]) / (ln_code[j + 1] - ln_code[j])).clamp(0.0, 1.0);
+        let u = abscissa(s.code);
+        let j = interval(&knot_u, u);
+        let t = ((u - knot_u[j]) / (knot_u[j + 1] - knot_u[j])).clamp(0.0, 1.0);
         // ln h(u) = v_0 + sum_{i<j} d_i + t d_j.
         let mut row: Vec<(usize, f64)> = vec![(0, 1.0)];
         for i in 0..j {
@@ -242,9 +276,9 @@ pub fn fit_response(samples: &[Sample]) -> Result<ResponseFit, ResponseError> {
     let lambda = SMOOTHING * usable.len() as f64;
     // The change of slope at each inner knot, in units of the mean knot spacing (on even
     // knots the second difference of the knot values, d_k - d_k-1).
-    let mean_h = (ln_code[KNOTS - 1] - ln_code[0]) / (KNOTS - 1) as f64;
+    let mean_h = (knot_u[KNOTS - 1] - knot_u[0]) / (KNOTS - 1) as f64;
     for k in 1..KNOTS - 1 {
-        let (h0, h1) = (ln_code[k] - ln_code[k - 1], ln_code[k + 1] - ln_code[k]);
+        let (h0, h1) = (knot_u[k] - knot_u[k - 1], knot_u[k + 1] - knot_u[k]);
         add_row(&[(1 + k, mean_h / h1), (k, -mean_h / h0)], 0.0, lambda);
     }
     // A tiny ridge keeps the system strictly convex whatever the sample layout.
@@ -260,12 +294,12 @@ pub fn fit_response(samples: &[Sample]) -> Result<ResponseFit, ResponseError> {
         v += d.max(0.0);
         ln_linear.push(v);
     }
-    let response = Response { ln_code, ln_linear };
+    let response = Response { knot_u, ln_linear };
     let gains = [x[KNOTS].exp(), 1.0, x[KNOTS + 1].exp()];
     let ss: f64 = usable
         .iter()
         .map(|s| {
-            let r = response.ln_linear_at(s.code.ln()) - gains[s.channel].ln() - s.albedo.ln();
+            let r = response.ln_linear_at(abscissa(s.code)) - gains[s.channel].ln() - s.albedo.ln();
             r * r
         })
         .sum();
@@ -411,8 +445,8 @@ mod tests {
         // The curve, in the fit's units (green albedo 1 reads 1), against the truth over the
         // range the samples covered, as the code the fitted linear value would be shown at by
         // the true curve: within 5 codes of 255 (the largest errors are on the shoulder, whose
-        // steep last few codes only the brightest patches reach; measured 4.2); and as a
-        // relative error of the linear value over codes 0.05-0.85: within 3 % (measured 2.2 %).
+        // steep last few codes only the brightest patches reach; measured 3.2); and as a
+        // relative error of the linear value over codes 0.05-0.85: within 3 % (measured 2.9 %).
         let [lo, hi] = fit.response.code_range();
         let (mut worst_code, mut worst_rel) = (0.0f64, 0.0f64);
         for k in 0..=200 {
@@ -430,7 +464,7 @@ mod tests {
     }
 
     #[test]
-    fn the_curve_is_monotone_everywhere_and_straight_in_log_log_outside() {
+    fn the_curve_is_monotone_everywhere_and_straight_in_the_logit_outside() {
         let fit = fit_response(&samples([1.0, 0.8, 0.6], s_curve)).unwrap();
         let r = &fit.response;
         let mut prev = 0.0;
@@ -443,13 +477,68 @@ mod tests {
             );
             prev = v;
         }
-        let [lo, _] = r.code_range();
-        let [s0, _] = r.end_slopes();
-        assert!(s0 >= 0.0);
-        // Below the darkest knot: a power law with the end segment's slope.
-        let (a, b) = (lo / 2.0, lo / 4.0);
-        let slope = (r.linear(a) / r.linear(b)).ln() / 2f64.ln();
-        assert!((slope - s0).abs() < 1e-9, "{slope} vs {s0}");
+        let [lo, hi] = r.code_range();
+        let [s0, s1] = r.end_slopes();
+        assert!(s0 >= 0.0 && s1 >= 0.0);
+        // Beyond either end: straight in (logit code, ln linear) with the end segment's slope.
+        for (a, b, s) in [
+            (lo / 2.0, lo / 4.0, s0),
+            (hi + 0.3 * (1.0 - hi), hi + 0.6 * (1.0 - hi), s1),
+        ] {
+            let slope = (r.linear(a) / r.linear(b)).ln() / (abscissa(a) - abscissa(b));
+            assert!((slope - s).abs() < 1e-9, "{slope} vs {s}");
+        }
+        // Dark codes: the logit is ln p to within p, so a power law there.
+        let dark = (r.linear(lo / 4.0) / r.linear(lo / 8.0)).ln() / 2f64.ln();
+        assert!((dark / s0 - 1.0).abs() < 2.0 * lo, "{dark} vs {s0}");
+        // The abscissa and its inverse.
+        for p in [0.01, 0.3, 0.5, 0.9, 0.99] {
+            assert!((abscissa_inverse(abscissa(p)) - p).abs() < 1e-12);
+        }
+        assert_eq!(abscissa(0.0), abscissa(CODE_FLOOR));
+        assert!(abscissa(1.0).is_finite() && abscissa(1.0) == abscissa(CODE_CEIL));
+    }
+
+    #[test]
+    fn a_filmic_s_curve_is_recovered_to_two_percent() {
+        // A Filmic-like curve: a smoothstep over 12 stops in log2 of linear light, mid grey
+        // (0.18) at code 0.62. Its slope in log-log runs from 0.6 at code 0.05 to 8 at 0.9.
+        let filmic = |l: f64| {
+            let t = (((l / 0.18).log2() + 7.0) / 12.0).clamp(0.0, 1.0);
+            t * t * (3.0 - 2.0 * t)
+        };
+        let filmic_inverse = |p: f64| {
+            let (mut lo, mut hi) = (0.0f64, 1.0f64);
+            for _ in 0..60 {
+                let m = 0.5 * (lo + hi);
+                if m * m * (3.0 - 2.0 * m) < p {
+                    lo = m;
+                } else {
+                    hi = m;
+                }
+            }
+            0.18 * 2f64.powf(12.0 * lo - 7.0)
+        };
+        // A chart metered for mid grey, a warm white balance.
+        let gains = [0.69, 0.6, 0.48];
+        let fit = fit_response(&samples(gains, filmic)).unwrap();
+        for c in [0, 2] {
+            let want = gains[c] / gains[1];
+            assert!((fit.gains[c] / want - 1.0).abs() < 0.01, "{:?}", fit.gains);
+        }
+        // Relative error of the linear value over the codes the chart covered: within 2 %
+        // (measured 1.7 %; ten straight pieces in log-log are 4.8 % off).
+        let [lo, hi] = fit.response.code_range();
+        let mut worst = 0.0f64;
+        for k in 0..=200 {
+            let p = lo + (hi - lo) * k as f64 / 200.0;
+            let want = filmic_inverse(p) / gains[1];
+            worst = worst.max((fit.response.linear(p) / want).ln().abs());
+        }
+        assert!(
+            worst < 0.02,
+            "worst relative error {worst} over codes {lo}-{hi}"
+        );
     }
 
     #[test]

@@ -499,11 +499,9 @@ pub fn cases(suite: Suite) -> Vec<Case> {
         ),
         Case {
             expected_failure: Some(
-                "light hair reads lighter and redder than it is (rho_e 0.056 +- 0.010, rho_p \
-                 0.091 +- 0.018 for 0.08, 0.05) with a std that does not cover it: the ambient \
-                 is fitted near its prior (0.01) below the scene's (0.05 plus the sky), and the \
-                 chart's response, ten knots in log-log, flattens the S-curve's bend by a few \
-                 percent; the same photo without the sky reads the same",
+                "the surrogate's bias on blonde hair that every blonde case shows (blonde 0.074, \
+                 ambient_unknown 0.071), here with the small std a chart gives: rho_e 0.068 +- \
+                 0.004 for 0.08, and 0.071 +- 0.003 with the scene's uniform ambient given",
             ),
             ..photo_case(
                 "photo_chart_warm",
