@@ -505,19 +505,19 @@ mod tests {
         (Photo::from_linear(w, h, rgb), c)
     }
 
+    /// The calibration's gains equal the photo's within 1e-5 (relative).
+    fn assert_gains(cal: &ChartCalibration, gains: [f64; 3]) {
+        for (got, want) in cal.gains.iter().zip(gains) {
+            assert!((got / want - 1.0).abs() < 1e-5, "{:?}", cal.gains);
+        }
+    }
+
     #[test]
-    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     fn calibration_recovers_gains_and_warns_on_a_bad_chart() {
         let gains = [0.9, 0.7, 0.5];
         let (photo, chart) = chart_photo(gains);
         let cal = calibrate(&photo, &chart, |_| None).unwrap();
-        for c in 0..3 {
-            assert!(
-                (cal.gains[c] / gains[c] - 1.0).abs() < 1e-5,
-                "{:?}",
-                cal.gains
-            );
-        }
+        assert_gains(&cal, gains);
         assert!(cal.max_delta_e00 < 0.01, "{}", cal.max_delta_e00);
         assert!(cal.warnings.is_empty(), "{:?}", cal.warnings);
         // The chart read through the wrong decoding (linear values taken as sRGB codes and
@@ -547,7 +547,6 @@ mod tests {
     }
 
     #[test]
-    #[allow(clippy::needless_range_loop)] // the index runs over several arrays in step
     fn patch_edges_and_channels_clipped_in_part_are_left_out() {
         // 24 patches of 12 x 12 px in a row; each patch's outer 2 px ring holds its left
         // neighbour's colour (the bleed of a soft lens or JPEG's halved chroma).
@@ -570,13 +569,7 @@ mod tests {
         }
         let mut photo = Photo::from_linear(w, h, rgb);
         let cal = calibrate(&photo, &chart, |_| None).unwrap();
-        for c in 0..3 {
-            assert!(
-                (cal.gains[c] / gains[c] - 1.0).abs() < 1e-5,
-                "{:?}",
-                cal.gains
-            );
-        }
+        assert_gains(&cal, gains);
         assert!(cal.max_delta_e00 < 0.01, "{}", cal.max_delta_e00);
         // "orange" (patch 6) with a fifth of its centre clipped in red: its red is out (the
         // rest reads low), its green and blue still count.
@@ -589,13 +582,7 @@ mod tests {
         assert!(!cal.patches[6].used);
         let w = cal.warnings.join(" ");
         assert!(w.contains("\"orange\" (R)"), "{w}");
-        for c in 0..3 {
-            assert!(
-                (cal.gains[c] / gains[c] - 1.0).abs() < 1e-5,
-                "{:?}",
-                cal.gains
-            );
-        }
+        assert_gains(&cal, gains);
         assert_eq!(inset([10, 20, 12, 6]), [12, 21, 8, 4]);
         assert_eq!(inset([0, 0, 5, 5]), [0, 0, 5, 5]);
     }
