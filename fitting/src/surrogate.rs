@@ -438,6 +438,20 @@ fn count_spread(n: f64) -> [(f64, f64); 3] {
     ]
 }
 
+/// The share of d_b the local backscatter of the environment's light from the camera's side
+/// gets in the ambient tables when the environment also reaches the hair from behind
+/// (`model.ambient_behind`); without that it is the renderer's `ENVIRONMENT_BACK_SHARE` (0.6).
+/// The renderer's `dual` gives an environment d_b s_env 4 A_b over the visibility-weighted
+/// average of all its directions, those behind included, where light hair lets through a good
+/// part of what comes from behind (d_f a_f^n over about 12 fibres: 0.1-0.4 from blonde to
+/// near-white); the tables integrate f_back per direction over the camera's half-space, and
+/// their directions behind the hair return almost nothing. Calibrated on the regression suite's
+/// swatch under its uniform ambient (0.05 of the key, lit from behind): the pixel model at the
+/// truth reads a blonde and a light brown within 1 % with 0.9 (2-3.5 % dark with 0.6),
+/// near-white hair 2-4 % dark (9 % with 0.6). The share the data want grows with the hair's
+/// lightness; one number serves blonde to brown (docs/reference.md, "Pixel model").
+pub const FRONT_BACK_SHARE_LIT_BEHIND: f64 = 0.9;
+
 /// The direction [`crate::spec::DEFAULT_DEPTH`] was measured at, in the strand's axes (along,
 /// across, toward the camera): the light of the calibration swatch data/swatch.json
 /// ((0.3, 0.5, 1.0) in camera space, strands vertical), 31.4 deg off the view.
@@ -531,7 +545,11 @@ pub fn build_ambient(physics: &dyn PixelPhysics, config: SurrogateConfig) -> Amb
                 return (acc, 0.0, 0.0);
             }
             // (Light from the camera's side always has the hair layer beyond the point.)
-            let back = Some(ENVIRONMENT_BACK_SHARE);
+            let back = Some(if config.behind_fibres > 0.0 {
+                FRONT_BACK_SHARE_LIT_BEHIND
+            } else {
+                ENVIRONMENT_BACK_SHARE
+            });
             for &(tau, tw) in &tilts {
                 let c = eval_curve(
                     physics,

@@ -497,22 +497,76 @@ pub fn cases(suite: Suite) -> Vec<Case> {
                 chart: true,
             },
         ),
+        photo_case(
+            "photo_chart_warm",
+            "blonde, environment + sun, Filmic-like, +1 EV, warm white balance, chart, jpeg 85",
+            0.08,
+            0.05,
+            PhotoLike {
+                sky: 0.08,
+                tone: Tone::Filmic,
+                ev: 1.0,
+                white_balance: [1.15, 1.0, 0.8],
+                chart: true,
+            },
+        ),
+        photo_case(
+            "photo_chart_dark",
+            "dark brown, environment + sun, Filmic-like, -1 EV, chart, jpeg 85",
+            0.32,
+            0.06,
+            PhotoLike {
+                sky: 0.08,
+                tone: Tone::Filmic,
+                ev: -1.0,
+                white_balance: [1.0; 3],
+                chart: true,
+            },
+        ),
+        photo_case(
+            "photo_chart_cool",
+            "light brown, environment + sun, Filmic-like, cool white balance, chart, jpeg 85",
+            0.14,
+            0.06,
+            PhotoLike {
+                sky: 0.08,
+                tone: Tone::Filmic,
+                ev: 0.0,
+                white_balance: [0.85, 1.0, 1.2],
+                chart: true,
+            },
+        ),
+        photo_case(
+            "photo_chart_red",
+            "red, environment + sun, Filmic-like, +0.5 EV, chart, jpeg 85",
+            0.07,
+            0.32,
+            PhotoLike {
+                sky: 0.08,
+                tone: Tone::Filmic,
+                ev: 0.5,
+                white_balance: [1.0; 3],
+                chart: true,
+            },
+        ),
         Case {
-            expected_failure: Some(
-                "the surrogate's bias on blonde hair that every blonde case shows (blonde 0.074, \
-                 ambient_unknown 0.071), here with the small std a chart gives: rho_e 0.068 +- \
-                 0.004 for 0.08, and 0.071 +- 0.003 with the scene's uniform ambient given",
-            ),
+            knots: 3,
+            regions: vec![region(
+                "hair",
+                lin(&[(0.0, 0.22), (1.0, 0.04)]),
+                Curve::Constant(0.06),
+                0.1,
+            )],
             ..photo_case(
-                "photo_chart_warm",
-                "blonde, environment + sun, Filmic-like, +1 EV, warm white balance, chart, jpeg 85",
-                0.08,
-                0.05,
+                "photo_chart_ombre",
+                "ombre rho_e 0.22 -> 0.04, 3 knots, environment + sun, Filmic-like, chart, jpeg 85",
+                0.0,
+                0.0,
                 PhotoLike {
                     sky: 0.08,
                     tone: Tone::Filmic,
-                    ev: 1.0,
-                    white_balance: [1.15, 1.0, 0.8],
+                    ev: 0.0,
+                    white_balance: [1.0; 3],
                     chart: true,
                 },
             )
