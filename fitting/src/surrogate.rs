@@ -441,15 +441,16 @@ fn count_spread(n: f64) -> [(f64, f64); 3] {
 /// The share of d_b the local backscatter of the environment's light from the camera's side
 /// gets in the ambient tables when the environment also reaches the hair from behind
 /// (`model.ambient_behind`); without that it is the renderer's `ENVIRONMENT_BACK_SHARE` (0.6).
-/// The renderer's `dual` gives an environment d_b s_env 4 A_b over the visibility-weighted
-/// average of all its directions, those behind included, where light hair lets through a good
-/// part of what comes from behind (d_f a_f^n over about 12 fibres: 0.1-0.4 from blonde to
-/// near-white); the tables integrate f_back per direction over the camera's half-space, and
-/// their directions behind the hair return almost nothing. Calibrated on the regression suite's
-/// swatch under its uniform ambient (0.05 of the key, lit from behind): the pixel model at the
-/// truth reads a blonde and a light brown within 1 % with 0.9 (2-3.5 % dark with 0.6),
-/// near-white hair 2-4 % dark (9 % with 0.6). The share the data want grows with the hair's
-/// lightness; one number serves blonde to brown (docs/reference.md, "Pixel model").
+/// A calibration: the renderer's `dual` gives an environment d_b s_env 4 A_b over the
+/// visibility-weighted average of all its directions, the tables integrate f_back per direction
+/// over the camera's half-space, and on the regression suite's swatch under its uniform ambient
+/// (0.05 of the key, lit from behind) the pixel model at the truth reads a blonde and a light
+/// brown within 1 % with 0.9 (2-3.5 % dark with 0.6), near-white hair 2-4 % dark (9 % with
+/// 0.6). Why the two forms differ is not isolated: scaling the share by the light that comes
+/// through the layer from behind (d_f a_f^n over its 12 fibres) lifts near-white but not the
+/// blonde. Applied without light from behind it overshoots: a brown swatch under a strong blue
+/// sky (`tests/fit_environment.rs`) fits rho_p 0.055 for 0.08 with it, 0.089 without
+/// (docs/reference.md, "Pixel model").
 pub const FRONT_BACK_SHARE_LIT_BEHIND: f64 = 0.9;
 
 /// The direction [`crate::spec::DEFAULT_DEPTH`] was measured at, in the strand's axes (along,
