@@ -68,17 +68,3 @@ pub enum RerenderError {
     #[error(transparent)]
     Scene(#[from] SceneError),
 }
-
-/// Callers whose own errors are messages keep `?`.
-impl From<OutputError> for String {
-    fn from(e: OutputError) -> String {
-        e.to_string()
-    }
-}
-
-/// Callers whose own errors are messages keep `?`.
-impl From<RerenderError> for String {
-    fn from(e: RerenderError) -> String {
-        e.to_string()
-    }
-}

@@ -97,17 +97,3 @@ impl ImageError {
         !matches!(self, ImageError::Write(_))
     }
 }
-
-/// Callers whose own errors are messages keep `?`.
-impl From<WriteError> for String {
-    fn from(e: WriteError) -> String {
-        e.to_string()
-    }
-}
-
-/// Callers whose own errors are messages keep `?`.
-impl From<ImageError> for String {
-    fn from(e: ImageError) -> String {
-        e.to_string()
-    }
-}

@@ -214,8 +214,7 @@ pub(super) fn base(
 pub(super) fn photo_case(
     name: &'static str,
     what: &'static str,
-    e: f64,
-    p: f64,
+    regions: Vec<RegionMelanin>,
     pl: PhotoLike,
 ) -> Case {
     Case {
@@ -223,7 +222,19 @@ pub(super) fn photo_case(
         ambient_known: false,
         exposure: ExposureKind::Auto,
         photo_like: Some(pl),
-        ..base(name, what, vec![constant("hair", e, p)], true)
+        ..base(name, what, regions, true)
+    }
+}
+
+/// A photo-like case's camera: the suite's sky (8 % of the key from each of its directions)
+/// through the Filmic-like curve, at an EV offset and white balance, with a chart or none.
+fn filmic_photo(ev: f64, white_balance: [f64; 3], chart: bool) -> PhotoLike {
+    PhotoLike {
+        sky: 0.08,
+        tone: Tone::Filmic,
+        ev,
+        white_balance,
+        chart,
     }
 }
 
@@ -487,102 +498,52 @@ pub fn cases(suite: Suite) -> Vec<Case> {
         photo_case(
             "photo_chart_filmic",
             "brown, environment + sun, Filmic-like curve, chart, jpeg 85",
-            0.20,
-            0.10,
-            PhotoLike {
-                sky: 0.08,
-                tone: Tone::Filmic,
-                ev: 0.0,
-                white_balance: [1.0; 3],
-                chart: true,
-            },
+            vec![constant("hair", 0.20, 0.10)],
+            filmic_photo(0.0, [1.0; 3], true),
         ),
         photo_case(
             "photo_chart_warm",
             "blonde, environment + sun, Filmic-like, +1 EV, warm white balance, chart, jpeg 85",
-            0.08,
-            0.05,
-            PhotoLike {
-                sky: 0.08,
-                tone: Tone::Filmic,
-                ev: 1.0,
-                white_balance: [1.15, 1.0, 0.8],
-                chart: true,
-            },
+            vec![constant("hair", 0.08, 0.05)],
+            filmic_photo(1.0, [1.15, 1.0, 0.8], true),
         ),
         photo_case(
             "photo_chart_dark",
             "dark brown, environment + sun, Filmic-like, -1 EV, chart, jpeg 85",
-            0.32,
-            0.06,
-            PhotoLike {
-                sky: 0.08,
-                tone: Tone::Filmic,
-                ev: -1.0,
-                white_balance: [1.0; 3],
-                chart: true,
-            },
+            vec![constant("hair", 0.32, 0.06)],
+            filmic_photo(-1.0, [1.0; 3], true),
         ),
         photo_case(
             "photo_chart_cool",
             "light brown, environment + sun, Filmic-like, cool white balance, chart, jpeg 85",
-            0.14,
-            0.06,
-            PhotoLike {
-                sky: 0.08,
-                tone: Tone::Filmic,
-                ev: 0.0,
-                white_balance: [0.85, 1.0, 1.2],
-                chart: true,
-            },
+            vec![constant("hair", 0.14, 0.06)],
+            filmic_photo(0.0, [0.85, 1.0, 1.2], true),
         ),
         photo_case(
             "photo_chart_red",
             "red, environment + sun, Filmic-like, +0.5 EV, chart, jpeg 85",
-            0.07,
-            0.32,
-            PhotoLike {
-                sky: 0.08,
-                tone: Tone::Filmic,
-                ev: 0.5,
-                white_balance: [1.0; 3],
-                chart: true,
-            },
+            vec![constant("hair", 0.07, 0.32)],
+            filmic_photo(0.5, [1.0; 3], true),
         ),
         Case {
             knots: 3,
-            regions: vec![region(
-                "hair",
-                lin(&[(0.0, 0.22), (1.0, 0.04)]),
-                Curve::Constant(0.06),
-                0.1,
-            )],
             ..photo_case(
                 "photo_chart_ombre",
                 "ombre rho_e 0.22 -> 0.04, 3 knots, environment + sun, Filmic-like, chart, jpeg 85",
-                0.0,
-                0.0,
-                PhotoLike {
-                    sky: 0.08,
-                    tone: Tone::Filmic,
-                    ev: 0.0,
-                    white_balance: [1.0; 3],
-                    chart: true,
-                },
+                vec![region(
+                    "hair",
+                    lin(&[(0.0, 0.22), (1.0, 0.04)]),
+                    Curve::Constant(0.06),
+                    0.1,
+                )],
+                filmic_photo(0.0, [1.0; 3], true),
             )
         },
         photo_case(
             "photo_no_reference",
             "brown, environment + sun, Filmic-like, -1 EV, no reference (judged: 2 std)",
-            0.20,
-            0.10,
-            PhotoLike {
-                sky: 0.08,
-                tone: Tone::Filmic,
-                ev: -1.0,
-                white_balance: [1.0; 3],
-                chart: false,
-            },
+            vec![constant("hair", 0.20, 0.10)],
+            filmic_photo(-1.0, [1.0; 3], false),
         ),
     ]
 }
